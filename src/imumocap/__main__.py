@@ -1,0 +1,3 @@
+from imumocap.cli import main
+
+raise SystemExit(main())

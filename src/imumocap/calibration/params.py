@@ -1,0 +1,65 @@
+"""Parameters of the calibration wizard and of smoothing (the ``calibration`` and ``smoothing``
+sections of the configuration). Pure data; degrees only in ``*_deg`` fields."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal
+
+Vec3 = tuple[float, float, float]
+
+#: Each bone's intended rotation from the attention pose into the modified T-pose, as a rotation
+#: vector in the world frame (X right, Y toward the screen, Z up), degrees. Arms straight out to
+#: the sides, legs apart 25 degrees each, torso leaning 15 degrees to the player's left: every bone
+#: but the pelvis rotates in the plane of the screen, about +-Y.
+DEFAULT_TPOSE_DEG: dict[str, Vec3] = {
+    "pelvis": (0.0, 0.0, 0.0),
+    "torso": (0.0, -15.0, 0.0),
+    "upper_arm_l": (0.0, 90.0, 0.0),
+    "upper_arm_r": (0.0, -90.0, 0.0),
+    "forearm_l": (0.0, 90.0, 0.0),
+    "forearm_r": (0.0, -90.0, 0.0),
+    "thigh_l": (0.0, 25.0, 0.0),
+    "thigh_r": (0.0, -25.0, 0.0),
+    "shin_l": (0.0, 25.0, 0.0),
+    "shin_r": (0.0, -25.0, 0.0),
+}
+
+#: The optional forward bow: bend about 30 degrees at the hips, so pelvis and torso tilt forward
+#: (their tops toward the screen, a rotation about -X); the limbs stay as in attention.
+DEFAULT_BOW_DEG: dict[str, Vec3] = {
+    "pelvis": (-30.0, 0.0, 0.0),
+    "torso": (-30.0, 0.0, 0.0),
+}
+
+
+@dataclass(frozen=True)
+class CalibrationParams:
+    #: Seconds of on-screen countdown before each pose is sampled (paper IV.E: 4 s).
+    countdown_s: float = field(default=4.0, metadata={"min": 0.5, "max": 60.0, "unit": "s"})
+    #: Intended rotation of each bone from attention into the modified T-pose (degrees).
+    tpose_rotvec_deg: dict[str, Vec3] = field(default_factory=lambda: dict(DEFAULT_TPOSE_DEG))
+    #: Add the forward-bow pose, so the pelvis gets its own heading instead of the torso's.
+    use_bow: bool = False
+    #: Intended rotation of each bone from attention into the bow (degrees); bones not listed
+    #: stay as in attention.
+    bow_rotvec_deg: dict[str, Vec3] = field(default_factory=lambda: dict(DEFAULT_BOW_DEG))
+    #: A bone whose sensor turned less than this between two poses is reported as not rotated.
+    min_rotation_deg: float = field(default=10.0, metadata={"min": 1.0, "max": 80.0, "unit": "deg"})
+
+
+@dataclass(frozen=True)
+class SmoothingParams:
+    #: ``none``; ``blend`` (paper V: blend each new rotation with the previous one); ``one_euro``
+    #: (the One Euro filter on rotations: less lag while moving).
+    method: Literal["none", "blend", "one_euro"] = "none"
+    #: Weight of the new rotation for ``blend`` (1 = no smoothing).
+    blend_alpha: float = field(default=0.5, metadata={"min": 0.01, "max": 1.0})
+    #: One Euro minimum cut-off frequency.
+    min_cutoff_hz: float = field(default=1.0, metadata={"min": 0.01, "max": 100.0, "unit": "Hz"})
+    #: One Euro speed coefficient (per rad/s).
+    beta: float = field(default=0.3, metadata={"min": 0.0, "max": 100.0})
+    #: One Euro cut-off of the speed estimate.
+    d_cutoff_hz: float = field(default=1.0, metadata={"min": 0.01, "max": 100.0, "unit": "Hz"})
+    #: Per-bone method overrides, e.g. ``{forearm_r: one_euro}``.
+    per_bone: dict[str, Literal["none", "blend", "one_euro"]] = field(default_factory=dict)

@@ -1,0 +1,65 @@
+"""The ``imumocap`` command: a thin argparse layer over the library.
+
+Each subcommand lives in its own module under :mod:`imumocap.commands` and exposes
+``register(subparsers)``, which adds its parser and sets ``func(args) -> int``. Errors derived
+from :class:`~imumocap.errors.ImuMocapError` become one line on stderr and the error's exit
+code; ``--debug`` shows the traceback instead.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import pkgutil
+import sys
+from collections.abc import Sequence
+
+from imumocap import __version__, commands
+from imumocap.errors import ImuMocapError
+
+#: Subcommand run when none is named: the desktop app on the configured (default: demo) source.
+DEFAULT_COMMAND = "run"
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="imumocap",
+        description="Ten wearable IMU sensors to a live, walking 3-D avatar and a laser-target "
+        "game; headless replay, export and scoring of recorded sessions.",
+    )
+    parser.add_argument("--version", action="version", version=f"imumocap {__version__}")
+    parser.add_argument("--debug", action="store_true", help="show tracebacks for errors")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for info in sorted(pkgutil.iter_modules(commands.__path__), key=lambda m: m.name):
+        if info.name.startswith("_"):
+            continue
+        module = importlib.import_module(f"{commands.__name__}.{info.name}")
+        module.register(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args_list = list(sys.argv[1:] if argv is None else argv)
+    parser = build_parser()
+    known = set(parser._subparsers._group_actions[0].choices)  # type: ignore[union-attr]
+    first = next((a for a in args_list if not a.startswith("-")), None)
+    if (
+        first is None
+        and DEFAULT_COMMAND in known
+        and not {"-h", "--help", "--version"} & set(args_list)
+    ):
+        args_list.append(DEFAULT_COMMAND)
+    args = parser.parse_args(args_list)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 0
+    try:
+        return int(args.func(args) or 0)
+    except ImuMocapError as e:
+        if args.debug:
+            raise
+        print(f"imumocap: error: {e}", file=sys.stderr)
+        return e.exit_code
+    except KeyboardInterrupt:
+        print("imumocap: interrupted", file=sys.stderr)
+        return 130

@@ -1,0 +1,1 @@
+"""Subcommands of the ``imumocap`` command, one module each (see :mod:`imumocap.cli`)."""

@@ -1,0 +1,279 @@
+"""Typed, versioned YAML configuration.
+
+The configuration is a tree of frozen dataclasses. Each layer defines the dataclass of its own
+parameters next to the code that uses them (``calibration.params``, ``skeleton.model``, ...), so
+the pure core never imports this loader; this module only composes them and checks YAML against
+their type hints.
+
+Rules, applied everywhere: unknown keys, wrong types and out-of-range values are errors that name
+the file, the dotted key and what was expected (:class:`~imumocap.errors.ConfigError`); a missing
+key takes the dataclass default. Range limits live in field metadata: ``field(default=...,
+metadata={"min": 0.0, "max": 1.0, "unit": "m"})``. Degrees are allowed in YAML (keys ending in
+``_deg``) and converted by the code that consumes them.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import tempfile
+import types
+import typing
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal, TypeVar, get_args, get_origin, get_type_hints
+
+import yaml
+
+from imumocap.bones import BONES
+from imumocap.calibration.params import CalibrationParams, SmoothingParams
+from imumocap.errors import ConfigError
+from imumocap.game.params import GameParams
+from imumocap.render.params import RenderParams
+from imumocap.resources import data_path
+from imumocap.sensors.params import SensorsParams
+from imumocap.skeleton.model import BodyParams
+from imumocap.skeleton.params import SolverParams
+
+SCHEMA_VERSION = 1
+
+#: Default channel of each bone. The paper pins channel 13 to the pelvis; the rest follow in
+#: :data:`imumocap.bones.BONES` order on the free 802.15.4 channels 14-22.
+DEFAULT_CHANNELS: dict[str, int] = {
+    "pelvis": 13,
+    "torso": 14,
+    "upper_arm_l": 15,
+    "upper_arm_r": 16,
+    "forearm_l": 17,
+    "forearm_r": 18,
+    "thigh_l": 19,
+    "thigh_r": 20,
+    "shin_l": 21,
+    "shin_r": 22,
+}
+
+
+@dataclass(frozen=True)
+class Config:
+    """The whole configuration (``config/imumocap.yaml``)."""
+
+    schema_version: int = SCHEMA_VERSION
+    #: Bone name to sensor channel. Each of the ten bones needs its own channel.
+    channels: dict[str, int] = field(default_factory=lambda: dict(DEFAULT_CHANNELS))
+    body: BodyParams = field(default_factory=BodyParams)
+    calibration: CalibrationParams = field(default_factory=CalibrationParams)
+    smoothing: SmoothingParams = field(default_factory=SmoothingParams)
+    solver: SolverParams = field(default_factory=SolverParams)
+    sensors: SensorsParams = field(default_factory=SensorsParams)
+    game: GameParams = field(default_factory=GameParams)
+    render: RenderParams = field(default_factory=RenderParams)
+
+    def __post_init__(self) -> None:
+        if self.schema_version != SCHEMA_VERSION:
+            raise ValueError(f"schema_version {self.schema_version} is not {SCHEMA_VERSION}")
+        missing = [b for b in BONES if b not in self.channels]
+        unknown = [b for b in self.channels if b not in BONES]
+        if unknown:
+            raise ValueError(f"unknown bone(s) {unknown}; bones are {list(BONES)}")
+        if missing:
+            raise ValueError(f"no channel for bone(s) {missing}")
+        values = list(self.channels.values())
+        if len(set(values)) != len(values):
+            raise ValueError(f"two bones share a channel: {self.channels}")
+
+    def channel_to_bone(self) -> dict[int, str]:
+        return {ch: bone for bone, ch in self.channels.items()}
+
+
+T = TypeVar("T")
+
+
+def _describe(tp: Any) -> str:
+    origin = get_origin(tp)
+    if origin is Literal:
+        return "one of " + ", ".join(repr(a) for a in get_args(tp))
+    if origin in (typing.Union, types.UnionType):
+        return " or ".join(_describe(a) for a in get_args(tp))
+    if origin is not None:
+        return str(tp).replace("typing.", "")
+    if dataclasses.is_dataclass(tp):
+        return "a mapping"
+    return getattr(tp, "__name__", str(tp))
+
+
+def _convert(tp: Any, value: Any, key: str) -> Any:
+    """Check ``value`` against type ``tp``; raise ``ValueError`` with what was expected."""
+    origin = get_origin(tp)
+    if tp is Any:
+        return value
+    if origin is Literal:
+        if value not in get_args(tp):
+            raise ValueError(f"expected {_describe(tp)}, got {value!r}")
+        return value
+    if origin in (typing.Union, types.UnionType):
+        args = get_args(tp)
+        if value is None and type(None) in args:
+            return None
+        errors = []
+        for a in args:
+            if a is type(None):
+                continue
+            try:
+                return _convert(a, value, key)
+            except ValueError as e:
+                errors.append(str(e))
+        raise ValueError(f"expected {_describe(tp)}, got {value!r}")
+    if dataclasses.is_dataclass(tp):
+        if not isinstance(value, Mapping):
+            raise ValueError(f"expected a mapping, got {value!r}")
+        return _build(tp, value, key)  # type: ignore[arg-type]
+    if origin in (dict, Mapping):
+        kt, vt = get_args(tp)
+        if not isinstance(value, Mapping):
+            raise ValueError(f"expected a mapping, got {value!r}")
+        return {_convert(kt, k, key): _convert(vt, v, f"{key}.{k}") for k, v in value.items()}
+    if origin in (tuple, list):
+        args = get_args(tp)
+        if not isinstance(value, (list, tuple)):
+            raise ValueError(f"expected a list, got {value!r}")
+        if origin is tuple and len(args) == 2 and args[1] is Ellipsis:
+            items = [_convert(args[0], v, f"{key}[{i}]") for i, v in enumerate(value)]
+        elif origin is tuple:
+            if len(value) != len(args):
+                raise ValueError(f"expected a list of {len(args)} values, got {len(value)}")
+            items = [_convert(a, v, f"{key}[{i}]") for i, (a, v) in enumerate(zip(args, value))]
+        else:
+            items = [_convert(args[0], v, f"{key}[{i}]") for i, v in enumerate(value)]
+        return tuple(items) if origin is tuple else items
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise ValueError(f"expected true or false, got {value!r}")
+        return value
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ValueError(f"expected a whole number, got {value!r}")
+        return value
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ValueError(f"expected a number, got {value!r}")
+        if value != value or value in (float("inf"), float("-inf")):
+            raise ValueError(f"expected a finite number, got {value!r}")
+        return float(value)
+    if tp is str:
+        if not isinstance(value, str):
+            raise ValueError(f"expected text, got {value!r}")
+        return value
+    raise ValueError(f"unsupported config type {tp!r}")
+
+
+class _KeyError(ValueError):
+    def __init__(self, key: str, message: str) -> None:
+        super().__init__(message)
+        self.key = key
+
+
+def _check_range(f: dataclasses.Field[Any], value: Any, key: str) -> None:
+    lo = f.metadata.get("min")
+    hi = f.metadata.get("max")
+    unit = f.metadata.get("unit", "")
+    unit = f" {unit}" if unit else ""
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        if (lo is not None and value < lo) or (hi is not None and value > hi):
+            lo_s = "-inf" if lo is None else f"{lo}"
+            hi_s = "inf" if hi is None else f"{hi}"
+            raise _KeyError(key, f"expected a value in [{lo_s}, {hi_s}]{unit}, got {value!r}")
+
+
+def _build(cls: type[T], data: Mapping[str, Any], prefix: str) -> T:
+    hints = get_type_hints(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
+    kwargs: dict[str, Any] = {}
+    for k, v in data.items():
+        key = f"{prefix}.{k}" if prefix else str(k)
+        if k not in fields:
+            known = ", ".join(sorted(fields))
+            raise _KeyError(key, f"unknown key (known here: {known})")
+        try:
+            converted = _convert(hints[k], v, key)
+        except _KeyError:
+            raise
+        except ValueError as e:
+            raise _KeyError(key, str(e)) from None
+        _check_range(fields[k], converted, key)
+        kwargs[k] = converted
+    try:
+        return cls(**kwargs)
+    except _KeyError:
+        raise
+    except (ValueError, TypeError) as e:
+        raise _KeyError(prefix or "(top level)", str(e)) from None
+
+
+def from_mapping(cls: type[T], data: Mapping[str, Any], source: str = "<config>") -> T:
+    """Build dataclass ``cls`` from a mapping, raising :class:`ConfigError` on any mistake."""
+    try:
+        return _build(cls, data, "")
+    except _KeyError as e:
+        raise ConfigError(f"{source}: {e.key}: {e}") from None
+
+
+def to_mapping(obj: Any) -> Any:
+    """Plain YAML-ready data from a config dataclass (tuples become lists)."""
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        return {f.name: to_mapping(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
+    if isinstance(obj, Mapping):
+        return {k: to_mapping(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [to_mapping(v) for v in obj]
+    return obj
+
+
+def default_config_path() -> Path:
+    """The shipped example configuration (``config/imumocap.yaml``)."""
+    return data_path("config") / "imumocap.yaml"
+
+
+def load(path: str | os.PathLike[str] | None = None) -> Config:
+    """Load and validate a configuration file; ``None`` loads the shipped default."""
+    p = Path(path) if path is not None else default_config_path()
+    try:
+        text = p.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ConfigError(f"{p}: no such configuration file") from None
+    except OSError as e:
+        raise ConfigError(f"{p}: cannot read: {e.strerror}") from e
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as e:
+        mark = getattr(e, "problem_mark", None)
+        where = f" (line {mark.line + 1})" if mark is not None else ""
+        raise ConfigError(f"{p}: not valid YAML{where}") from None
+    if data is None:
+        data = {}
+    if not isinstance(data, Mapping):
+        raise ConfigError(f"{p}: expected a mapping at the top level, got {type(data).__name__}")
+    version = data.get("schema_version")
+    if version is None:
+        raise ConfigError(f"{p}: schema_version: missing (this release reads {SCHEMA_VERSION})")
+    if version != SCHEMA_VERSION:
+        raise ConfigError(
+            f"{p}: schema_version: this release reads version {SCHEMA_VERSION}, got {version!r}"
+        )
+    return from_mapping(Config, data, str(p))
+
+
+def save(config: Config, path: str | os.PathLike[str]) -> None:
+    """Write ``config`` atomically (temporary file in the same folder, then ``os.replace``)."""
+    p = Path(path)
+    text = yaml.safe_dump(to_mapping(config), sort_keys=False)
+    fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", dir=p.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            fh.write(text)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, p)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise

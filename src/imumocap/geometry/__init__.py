@@ -1,0 +1,1 @@
+"""Pure geometry: quaternions and frame conversions. No project imports beyond errors."""
