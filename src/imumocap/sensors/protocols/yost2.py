@@ -1,0 +1,524 @@
+"""Yost Labs (YEI) 3-Space Gen-2 binary protocol: command builders and a streamed-packet parser.
+
+Pure byte handling, no I/O. Facts (from the 3-Space Gen-2 manual as quoted by YEI's own API and
+the VRPN driver; written from those facts, not from their code):
+
+* Host to device: ``F7 cmd data.. chk`` (wired, raw reply), ``F9 cmd data.. chk`` (wired, reply
+  with the response header), ``F8 lid cmd data.. chk`` / ``FA lid cmd data.. chk`` (through a
+  wireless dongle to logical id ``lid``). ``chk`` is the sum of every byte after the start byte,
+  modulo 256. All multi-byte values are big-endian.
+* The response header is a bitfield set with ``0xDD`` (wired) or ``0xDB`` (the dongle's wireless
+  side); its fields appear in bit order: success (1), timestamp (4, microseconds), command echo (1,
+  ``0xFF`` on a streamed packet), checksum of the data (1), logical id (1), serial (4), data length
+  (1). We use ``0x47`` on a wired sensor and ``0x57`` on a dongle.
+* Quaternions travel as four big-endian floats in **x, y, z, w** order; :func:`quat_from_wire`
+  turns them into (w, x, y, z) here, at the boundary, and rejects NaN, infinite, zero and
+  far-from-unit values.
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+from collections.abc import Iterable, Sequence
+from typing import NamedTuple
+
+from imumocap.sensors.sample import Quat, Vec3
+
+# ---------------------------------------------------------------------------------------------
+# Framing constants
+
+START_WIRED = 0xF7
+START_WIRELESS = 0xF8
+START_WIRED_HEADER = 0xF9
+START_WIRELESS_HEADER = 0xFA
+START_BYTES = (START_WIRED, START_WIRELESS, START_WIRED_HEADER, START_WIRELESS_HEADER)
+
+#: Command echo of a streamed packet.
+STREAM_ECHO = 0xFF
+#: A dongle has 15 logical-id slots (0-14).
+LOGICAL_ID_SLOTS = 15
+MAX_LOGICAL_ID = LOGICAL_ID_SLOTS - 1
+#: Stream duration meaning "until stopped".
+STREAM_DURATION_INFINITE = 0xFFFFFFFF
+#: An empty streaming slot.
+SLOT_EMPTY = 0xFF
+#: IEEE 802.15.4 channels a dongle can use.
+WIRELESS_CHANNEL_MIN = 11
+WIRELESS_CHANNEL_MAX = 26
+
+# Header bits (in wire order)
+HDR_SUCCESS = 0x01
+HDR_TIMESTAMP = 0x02
+HDR_ECHO = 0x04
+HDR_CHECKSUM = 0x08
+HDR_LOGICAL_ID = 0x10
+HDR_SERIAL = 0x20
+HDR_LENGTH = 0x40
+#: Header the driver sets on a wired sensor: success, timestamp, echo, length.
+HEADER_SENSOR = HDR_SUCCESS | HDR_TIMESTAMP | HDR_ECHO | HDR_LENGTH  # 0x47
+#: Header the driver sets on a dongle (wired and wireless side): adds the logical id.
+HEADER_DONGLE = HEADER_SENSOR | HDR_LOGICAL_ID  # 0x57
+
+# Commands used here
+CMD_TARED_QUAT = 0x00
+CMD_UNTARED_QUAT = 0x06
+CMD_ALL_CORRECTED = 0x25
+CMD_SET_STREAM_SLOTS = 0x50
+CMD_GET_STREAM_SLOTS = 0x51
+CMD_SET_STREAM_TIMING = 0x52
+CMD_GET_STREAM_TIMING = 0x53
+CMD_START_STREAMING = 0x55
+CMD_STOP_STREAMING = 0x56
+CMD_UPDATE_TIMESTAMP = 0x5F
+CMD_TARE = 0x60
+CMD_GET_PAN_ID = 0xC0
+CMD_SET_PAN_ID = 0xC1
+CMD_GET_WIRELESS_CHANNEL = 0xC2
+CMD_SET_WIRELESS_CHANNEL = 0xC3
+CMD_COMMIT_WIRELESS = 0xC5
+CMD_RECEPTION_BITFIELD = 0xB7
+CMD_GET_SERIAL_AT_LID = 0xD0
+CMD_SET_SERIAL_AT_LID = 0xD1
+CMD_SET_WIRELESS_HEADER = 0xDB
+CMD_GET_WIRELESS_HEADER = 0xDC
+CMD_SET_WIRED_HEADER = 0xDD
+CMD_GET_WIRED_HEADER = 0xDE
+CMD_FIRMWARE = 0xDF
+CMD_HARDWARE = 0xE6
+CMD_SERIAL = 0xED
+
+#: Argument length (bytes after the command byte, before the checksum) of the commands we know.
+#: A device simulator frames incoming commands with it.
+ARG_LENGTHS: dict[int, int] = {
+    CMD_SET_STREAM_SLOTS: 8,
+    CMD_SET_STREAM_TIMING: 12,
+    CMD_UPDATE_TIMESTAMP: 4,
+    0x61: 16,
+    0x74: 1,
+    0xC4: 1,
+    0xEE: 12,
+    0xE7: 4,
+    CMD_SET_PAN_ID: 2,
+    CMD_SET_WIRELESS_CHANNEL: 1,
+    0xB0: 1,
+    0xB2: 2,
+    0xB4: 1,
+    CMD_GET_SERIAL_AT_LID: 1,
+    CMD_SET_SERIAL_AT_LID: 5,
+    0xD3: 1,
+    CMD_SET_WIRELESS_HEADER: 4,
+    CMD_SET_WIRED_HEADER: 4,
+}
+
+#: Reply length in bytes of the read commands we use (0 for setters).
+REPLY_LENGTHS: dict[int, int] = {
+    CMD_TARED_QUAT: 16,
+    CMD_UNTARED_QUAT: 16,
+    0x01: 12,
+    0x02: 36,
+    0x05: 16,
+    CMD_ALL_CORRECTED: 36,
+    0x29: 12,
+    0x2B: 4,
+    0x2D: 4,
+    CMD_GET_STREAM_SLOTS: 8,
+    CMD_GET_STREAM_TIMING: 12,
+    CMD_GET_PAN_ID: 2,
+    CMD_GET_WIRELESS_CHANNEL: 1,
+    0xC6: 2,
+    CMD_RECEPTION_BITFIELD: 2,
+    CMD_GET_SERIAL_AT_LID: 4,
+    CMD_GET_WIRELESS_HEADER: 4,
+    CMD_GET_WIRED_HEADER: 4,
+    CMD_FIRMWARE: 12,
+    CMD_HARDWARE: 32,
+    CMD_SERIAL: 4,
+    0xFA: 1,
+}
+
+#: Streaming-slot commands the stream parser can decode, with their payload size in bytes.
+SLOT_SIZES: dict[int, int] = {
+    CMD_TARED_QUAT: 16,
+    CMD_UNTARED_QUAT: 16,
+    0x01: 12,
+    0x02: 36,
+    0x05: 16,
+    CMD_ALL_CORRECTED: 36,
+    0x29: 12,
+    0x2B: 4,
+    0x2D: 4,
+    0xFA: 1,
+}
+
+#: A quaternion whose norm is further than this from 1 is rejected (closer ones are normalised).
+NORM_TOLERANCE = 0.1
+#: Standard gravity, to turn the device's accelerations in g into m/s^2.
+STANDARD_GRAVITY = 9.80665
+
+
+# ---------------------------------------------------------------------------------------------
+# Command builders
+
+
+def checksum(body: bytes | bytearray | Iterable[int]) -> int:
+    """Sum of the bytes after the start byte, modulo 256."""
+    return sum(body) % 256
+
+
+def command(
+    cmd: int, data: bytes = b"", *, logical_id: int | None = None, header: bool = False
+) -> bytes:
+    """Build one command packet.
+
+    Parameters
+    ----------
+    cmd : int
+        Command byte.
+    data : bytes
+        Big-endian arguments.
+    logical_id : int, optional
+        Send through a dongle to this logical id (``F8``/``FA``); ``None`` for the device on the
+        port itself (``F7``/``F9``).
+    header : bool
+        Ask for a reply with the response header (``F9``/``FA``) instead of a raw one.
+    """
+    if not 0 <= cmd <= 0xFF:
+        raise ValueError(f"command byte out of range: {cmd}")
+    if logical_id is None:
+        start = START_WIRED_HEADER if header else START_WIRED
+        body = bytes((cmd,)) + bytes(data)
+    else:
+        if not 0 <= logical_id <= MAX_LOGICAL_ID:
+            raise ValueError(f"logical id must be 0-{MAX_LOGICAL_ID}, got {logical_id}")
+        start = START_WIRELESS_HEADER if header else START_WIRELESS
+        body = bytes((logical_id, cmd)) + bytes(data)
+    return bytes((start,)) + body + bytes((checksum(body),))
+
+
+def set_header_bitfield(bits: int, *, wireless: bool = False) -> bytes:
+    """``F7 DD`` (wired) or ``F7 DB`` (dongle's wireless side) with the header bitfield ``>I``."""
+    cmd = CMD_SET_WIRELESS_HEADER if wireless else CMD_SET_WIRED_HEADER
+    return command(cmd, struct.pack(">I", bits))
+
+
+def slots_data(slots: Sequence[int]) -> bytes:
+    """Eight streaming-slot bytes (``0x50`` argument); unused slots are ``0xFF``."""
+    if len(slots) > 8:
+        raise ValueError(f"at most 8 streaming slots, got {len(slots)}")
+    return bytes(list(slots) + [SLOT_EMPTY] * (8 - len(slots)))
+
+
+def timing_data(
+    interval_us: int, duration_us: int = STREAM_DURATION_INFINITE, delay_us: int = 0
+) -> bytes:
+    """``0x52`` argument: interval, duration and delay in microseconds, ``>III``."""
+    return struct.pack(">III", interval_us, duration_us, delay_us)
+
+
+def pan_id_data(pan_id: int) -> bytes:
+    return struct.pack(">H", pan_id)
+
+
+def wireless_channel_data(channel: int) -> bytes:
+    if not WIRELESS_CHANNEL_MIN <= channel <= WIRELESS_CHANNEL_MAX:
+        raise ValueError(
+            f"wireless channel must be {WIRELESS_CHANNEL_MIN}-{WIRELESS_CHANNEL_MAX}, got {channel}"
+        )
+    return bytes((channel,))
+
+
+def serial_at_lid_data(logical_id: int, serial: int) -> bytes:
+    """``0xD1`` argument ``>BI``; serial 0 clears the slot."""
+    return struct.pack(">BI", logical_id, serial)
+
+
+# ---------------------------------------------------------------------------------------------
+# Response header
+
+_FIELDS = (
+    (HDR_SUCCESS, "failed", "B"),
+    (HDR_TIMESTAMP, "timestamp_us", "I"),
+    (HDR_ECHO, "echo", "B"),
+    (HDR_CHECKSUM, "checksum", "B"),
+    (HDR_LOGICAL_ID, "logical_id", "B"),
+    (HDR_SERIAL, "serial", "I"),
+    (HDR_LENGTH, "length", "B"),
+)
+
+
+class ResponseHeader(NamedTuple):
+    """Fields of one response header; a field the bitfield leaves out is ``None``."""
+
+    failed: int | None = None
+    timestamp_us: int | None = None
+    echo: int | None = None
+    checksum: int | None = None
+    logical_id: int | None = None
+    serial: int | None = None
+    length: int | None = None
+
+
+class HeaderLayout:
+    """The byte layout that a header bitfield implies (fields in bit order, big-endian)."""
+
+    def __init__(self, bits: int) -> None:
+        if bits & ~0x7F:
+            raise ValueError(f"unknown response-header bits in 0x{bits:02X}")
+        self.bits = bits
+        self.names = tuple(name for bit, name, _ in _FIELDS if bits & bit)
+        self.struct = struct.Struct(">" + "".join(fmt for bit, _, fmt in _FIELDS if bits & bit))
+        self.size = self.struct.size
+        self._offsets: dict[str, int] = {}
+        off = 0
+        for bit, name, fmt in _FIELDS:
+            if bits & bit:
+                self._offsets[name] = off
+                off += struct.calcsize(">" + fmt)
+
+    def offset(self, name: str) -> int | None:
+        """Byte offset of a one-byte field inside the header, ``None`` if absent."""
+        return self._offsets.get(name)
+
+    def unpack(self, data: bytes | bytearray | memoryview, offset: int = 0) -> ResponseHeader:
+        values = self.struct.unpack_from(data, offset)
+        return ResponseHeader(**dict(zip(self.names, values, strict=False)))
+
+    def pack(self, header: ResponseHeader) -> bytes:
+        values = []
+        for name in self.names:
+            v = getattr(header, name)
+            values.append(0 if v is None else v)
+        return self.struct.pack(*values)
+
+
+# ---------------------------------------------------------------------------------------------
+# Quaternions at the boundary
+
+
+def quat_from_wire(x: float, y: float, z: float, w: float) -> Quat | None:
+    """Wire order (x, y, z, w) to a unit (w, x, y, z), or ``None`` if it must be rejected.
+
+    Rejects NaN, infinite, zero and far-from-unit (|norm - 1| > :data:`NORM_TOLERANCE`)
+    quaternions; normalises the rest.
+    """
+    n2 = w * w + x * x + y * y + z * z
+    # NaN fails every comparison, inf gives inf: both fall outside the window.
+    lo = (1.0 - NORM_TOLERANCE) ** 2
+    hi = (1.0 + NORM_TOLERANCE) ** 2
+    if not lo <= n2 <= hi:
+        return None
+    n = math.sqrt(n2)
+    return (w / n, x / n, y / n, z / n)
+
+
+def quat_to_wire(q_wxyz: Sequence[float]) -> bytes:
+    """(w, x, y, z) to the 16 wire bytes, big-endian x, y, z, w (for simulators and tests)."""
+    w, x, y, z = (float(c) for c in q_wxyz)
+    return struct.pack(">4f", x, y, z, w)
+
+
+# ---------------------------------------------------------------------------------------------
+# Streamed packets
+
+
+class StreamRecord(NamedTuple):
+    """One decoded streamed packet."""
+
+    #: Logical id from the header (dongle), or the parser's default id (wired sensor).
+    logical_id: int
+    #: Device clock in microseconds (uint32, wraps), ``None`` without the timestamp field.
+    device_t_us: int | None
+    #: Unit quaternion (w, x, y, z).
+    q_ref_sensor: Quat
+    accel: Vec3 | None = None
+    gyro: Vec3 | None = None
+
+
+class Reject(NamedTuple):
+    """A frame whose header was plausible but which was not emitted."""
+
+    logical_id: int
+    #: ``"checksum"`` or ``"invalid"`` (NaN, infinite, zero or far-from-unit quaternion).
+    reason: str
+
+
+_F4 = struct.Struct(">4f")
+_F9 = struct.Struct(">9f")
+_U32 = struct.Struct(">I")
+
+
+class StreamParser:
+    """Decode a byte stream of headered streamed packets; resynchronise after garbage.
+
+    Parameters
+    ----------
+    header_bits : int
+        The response-header bitfield in force (``0x47`` wired, ``0x57`` dongle). It must contain
+        the echo bit, so that streamed packets can be told apart from garbage.
+    slots : sequence of int
+        The streaming slots (``0x50``), without the empty ``0xFF`` ones. One of them must be a
+        quaternion (``0x00`` tared or ``0x06`` untared).
+    logical_ids : iterable of int, optional
+        Logical ids that can occur (default: all 15). A header naming another id is garbage.
+    default_logical_id : int
+        Id reported when the header has no logical-id field (wired sensor).
+
+    After each :meth:`feed`, :attr:`rejects` lists frames that were dropped with a reason;
+    the running totals are :attr:`frames`, :attr:`garbage_bytes`, :attr:`checksum_errors` and
+    :attr:`invalid`.
+    """
+
+    def __init__(
+        self,
+        header_bits: int = HEADER_DONGLE,
+        slots: Sequence[int] = (CMD_UNTARED_QUAT,),
+        logical_ids: Iterable[int] | None = None,
+        default_logical_id: int = 0,
+    ) -> None:
+        self.layout = HeaderLayout(header_bits)
+        if not header_bits & HDR_ECHO:
+            raise ValueError("the stream parser needs the command-echo header bit (0x04)")
+        slots = tuple(s for s in slots if s != SLOT_EMPTY)
+        unknown = [s for s in slots if s not in SLOT_SIZES]
+        if unknown:
+            raise ValueError(f"cannot decode streaming slot(s) {[hex(s) for s in unknown]}")
+        quat_slots = [i for i, s in enumerate(slots) if s in (CMD_TARED_QUAT, CMD_UNTARED_QUAT)]
+        if not quat_slots:
+            raise ValueError("the streaming slots must include a quaternion (0x00 or 0x06)")
+        self.slots = slots
+        self.payload_size = sum(SLOT_SIZES[s] for s in slots)
+        if self.payload_size > 255:
+            raise ValueError("streaming slots exceed 255 bytes")
+        self._quat_offset = sum(SLOT_SIZES[s] for s in slots[: quat_slots[0]])
+        self._corrected_offset: int | None = None
+        if CMD_ALL_CORRECTED in slots:
+            i = slots.index(CMD_ALL_CORRECTED)
+            self._corrected_offset = sum(SLOT_SIZES[s] for s in slots[:i])
+        ids = set(range(LOGICAL_ID_SLOTS) if logical_ids is None else logical_ids)
+        self._allowed = bytes(1 if i in ids else 0 for i in range(256))
+        self.default_logical_id = default_logical_id
+        self.frame_size = self.layout.size + self.payload_size
+        lo = self.layout
+        self._off_failed = lo.offset("failed")
+        self._off_echo = lo.offset("echo")
+        self._off_chk = lo.offset("checksum")
+        self._off_lid = lo.offset("logical_id")
+        self._off_len = lo.offset("length")
+        self._off_ts = lo._offsets.get("timestamp_us")
+        self._buf = bytearray()
+        self.rejects: list[Reject] = []
+        self.frames = 0
+        self.garbage_bytes = 0
+        self.checksum_errors = 0
+        self.invalid = 0
+
+    def reset(self) -> None:
+        """Forget buffered bytes (after a reconnect)."""
+        self._buf.clear()
+
+    def _plausible(self, buf: bytearray, i: int) -> bool:
+        if self._off_echo is not None and buf[i + self._off_echo] != STREAM_ECHO:
+            return False
+        if self._off_failed is not None and buf[i + self._off_failed] != 0:
+            return False
+        if self._off_len is not None and buf[i + self._off_len] != self.payload_size:
+            return False
+        return not (self._off_lid is not None and not self._allowed[buf[i + self._off_lid]])
+
+    def feed(self, data: bytes | bytearray | memoryview) -> list[StreamRecord]:
+        """Add bytes; return the records completed by them (never raises on bad input)."""
+        buf = self._buf
+        buf += data
+        out: list[StreamRecord] = []
+        self.rejects = []
+        n = len(buf)
+        size = self.frame_size
+        hsize = self.layout.size
+        i = 0
+        while n - i >= size:
+            if not self._plausible(buf, i):
+                i += 1
+                self.garbage_bytes += 1
+                continue
+            lid = buf[i + self._off_lid] if self._off_lid is not None else self.default_logical_id
+            p = i + hsize
+            if self._off_chk is not None and buf[i + self._off_chk] != (
+                sum(buf[p : p + self.payload_size]) & 0xFF
+            ):
+                # A corrupted frame or a false start inside garbage: slide by one byte.
+                self.checksum_errors += 1
+                self.rejects.append(Reject(lid, "checksum"))
+                i += 1
+                self.garbage_bytes += 1
+                continue
+            x, y, z, w = _F4.unpack_from(buf, p + self._quat_offset)
+            q = quat_from_wire(x, y, z, w)
+            ts = _U32.unpack_from(buf, i + self._off_ts)[0] if self._off_ts is not None else None
+            i += size
+            if q is None:
+                self.invalid += 1
+                self.rejects.append(Reject(lid, "invalid"))
+                continue
+            accel = gyro = None
+            if self._corrected_offset is not None:
+                v = _F9.unpack_from(buf, p + self._corrected_offset)
+                if all(math.isfinite(c) for c in v[:6]):
+                    gyro = (v[0], v[1], v[2])
+                    g = STANDARD_GRAVITY
+                    accel = (v[3] * g, v[4] * g, v[5] * g)
+            self.frames += 1
+            out.append(StreamRecord(lid, ts, q, accel, gyro))
+        if i:
+            del buf[:i]
+        return out
+
+
+def stream_packet(
+    layout: HeaderLayout,
+    payload: bytes,
+    *,
+    timestamp_us: int = 0,
+    logical_id: int = 0,
+    serial: int = 0,
+    failed: int = 0,
+) -> bytes:
+    """One streamed packet (header with echo ``0xFF``, then ``payload``), as a device sends it."""
+    hdr = ResponseHeader(
+        failed=failed,
+        timestamp_us=timestamp_us & 0xFFFFFFFF,
+        echo=STREAM_ECHO,
+        checksum=sum(payload) & 0xFF,
+        logical_id=logical_id,
+        serial=serial,
+        length=len(payload),
+    )
+    return layout.pack(hdr) + payload
+
+
+def reply_packet(
+    layout: HeaderLayout,
+    cmd: int,
+    data: bytes = b"",
+    *,
+    failed: bool = False,
+    timestamp_us: int = 0,
+    logical_id: int = 0,
+    serial: int = 0,
+) -> bytes:
+    """A headered reply to command ``cmd`` (what a device answers to ``F9``/``FA``)."""
+    hdr = ResponseHeader(
+        failed=1 if failed else 0,
+        timestamp_us=timestamp_us & 0xFFFFFFFF,
+        echo=cmd,
+        checksum=sum(data) & 0xFF,
+        logical_id=logical_id,
+        serial=serial,
+        length=len(data),
+    )
+    return layout.pack(hdr) + data
+
+
+def hardware_type(hw: bytes) -> str:
+    """Device type from the 32-byte hardware version string: ``hw[4:-8]`` stripped."""
+    return hw[4:-8].decode("ascii", "replace").strip()
