@@ -1,0 +1,329 @@
+"""The foot-anchored skeleton solver (paper IV.F, Eq. 9-10).
+
+Given the ten bone rotations of a frame, every joint's position relative to the root (the hip
+centre) is a fixed sum of rotated rest vectors (Eq. 9 chained base to tip). The planted foot is
+the lower ankle (shin tip); it is held still in the world, the body hangs from it (Eq. 10 up the
+planted leg to the pelvis, then Eq. 9 down the rest), and the plant moves to the other foot only
+when that one is lower by ``planted_epsilon_m`` (hysteresis, IV.F.2). Each frame the planted foot,
+and with it the body, moves ``pullback_fraction`` of the way back to its floor height.
+
+Two implementations of the same recurrence: :class:`FootAnchoredSolver` (live, one frame at a
+time) and :func:`solve_batch` (a whole recording, vectorised over time). Tests hold them equal.
+
+Frames: world, Z up, floor z = 0, metres; rotations ``q_world_bone`` away from the attention
+pose, unit ``(w, x, y, z)``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from imumocap.bones import BONE_INDEX, BONE_JOINTS, BONES, JOINT_INDEX, JOINTS, N_BONES, PARENT
+from imumocap.errors import ImuMocapError
+from imumocap.geometry import quat
+from imumocap.skeleton.model import Skeleton
+from imumocap.skeleton.params import SolverParams
+from imumocap.skeleton.pose import PLANTED_LEFT, PLANTED_RIGHT, Pose, PoseSequence
+
+Array = NDArray[np.float64]
+
+ANKLE_L = JOINT_INDEX["ankle_l"]
+ANKLE_R = JOINT_INDEX["ankle_r"]
+_ANKLES = (ANKLE_L, ANKLE_R)  # indexed by PLANTED_LEFT (0) / PLANTED_RIGHT (1)
+_N_OUT = 3 * len(JOINTS)
+
+# Accepted range of |q|^2 (the unit-norm tolerance of quat.check_unit, squared).
+_N2_LO = (1.0 - quat.UNIT_NORM_TOLERANCE) ** 2
+_N2_HI = (1.0 + quat.UNIT_NORM_TOLERANCE) ** 2
+
+# Frames per block in the batch solver (bounds the temporary (block, 10, 4, 4) array).
+_BLOCK = 8192
+
+
+class SolverInputError(ImuMocapError, ValueError):
+    """Input of the wrong shape, or non-finite or unordered times, at a solver entry point."""
+
+
+def _rotation_basis() -> Array:
+    """``B (4, 4, 3, 3)`` with ``R(q) = sum_ab q_a q_b B[a, b]`` for unit ``q = (w, x, y, z)``.
+
+    The rotation matrix is a quadratic form in the quaternion; written homogeneously (``ww + xx -
+    yy - zz`` on the diagonal rather than ``1 - 2(yy + zz)``), dividing by ``|q|^2`` makes it exact
+    for any non-zero ``q``.
+    """
+    w, x, y, z = range(4)
+    b = np.zeros((4, 4, 3, 3))
+
+    def put(i: int, j: int, terms: dict[tuple[int, int], float]) -> None:
+        for (a, c), coef in terms.items():
+            if a == c:
+                b[a, c, i, j] += coef
+            else:  # split symmetric terms evenly over (a, c) and (c, a)
+                b[a, c, i, j] += 0.5 * coef
+                b[c, a, i, j] += 0.5 * coef
+
+    put(0, 0, {(w, w): 1, (x, x): 1, (y, y): -1, (z, z): -1})
+    put(0, 1, {(x, y): 2, (w, z): -2})
+    put(0, 2, {(x, z): 2, (w, y): 2})
+    put(1, 0, {(x, y): 2, (w, z): 2})
+    put(1, 1, {(w, w): 1, (x, x): -1, (y, y): 1, (z, z): -1})
+    put(1, 2, {(y, z): 2, (w, x): -2})
+    put(2, 0, {(x, z): 2, (w, y): -2})
+    put(2, 1, {(y, z): 2, (w, x): 2})
+    put(2, 2, {(w, w): 1, (x, x): -1, (y, y): -1, (z, z): 1})
+    return b
+
+
+_BASIS = _rotation_basis()
+
+
+def _joint_terms(skeleton: Skeleton) -> list[list[tuple[int, Array]]]:
+    """For each joint, the (bone, rest vector) terms whose rotated sum is its offset from the
+    root: ``base_b = base_parent + R_parent base_offset_b`` and ``tip_b = base_b + R_b L_b``."""
+
+    def base_terms(bone: str) -> list[tuple[int, Array]]:
+        parent = PARENT[bone]
+        if parent is None:
+            return []
+        return [*base_terms(parent), (BONE_INDEX[parent], skeleton.base_offset_m[BONE_INDEX[bone]])]
+
+    where: dict[str, list[tuple[int, Array]]] = {}
+    for bone in BONES:
+        base_joint, tip_joint = BONE_JOINTS[bone]
+        where.setdefault(base_joint, base_terms(bone))
+        where.setdefault(
+            tip_joint, [*base_terms(bone), (BONE_INDEX[bone], skeleton.length_m[BONE_INDEX[bone]])]
+        )
+    return [where[j] for j in JOINTS]
+
+
+def kinematic_matrix(skeleton: Skeleton) -> Array:
+    """``G (10 * 16, 15 * 3)``: joint offsets from the root are ``(q_b,a q_b,c).ravel() @ G``.
+
+    Rotating bone ``b``'s rest vectors is bilinear in its unit quaternion, and each joint is a
+    fixed sum (an incidence) of rotated vectors, so the whole of Eq. 9 chained over the skeleton
+    folds into one constant matrix acting on the per-bone outer products ``q q^T``.
+    """
+    g = np.zeros((N_BONES, 4, 4, len(JOINTS), 3))
+    for j, terms in enumerate(_joint_terms(skeleton)):
+        for bone, v in terms:
+            g[bone, :, :, j, :] += _BASIS @ v
+    return g.reshape(N_BONES * 16, _N_OUT)
+
+
+def _check_q(q_world_bone: ArrayLike, leading: tuple[int, ...] | None) -> tuple[Array, Array]:
+    """Validate rotations (shape ``leading + (10, 4)``, finite, unit within tolerance); return
+    them normalised and their squared norms."""
+    try:
+        q = np.asarray(q_world_bone, dtype=np.float64)
+    except (TypeError, ValueError) as e:
+        raise SolverInputError(f"q_world_bone is not a numeric array: {e}") from None
+    wrong_leading = leading is not None and q.shape[:-2] != leading
+    if q.ndim < 2 or q.shape[-2:] != (N_BONES, 4) or wrong_leading:
+        want = "(..., 10, 4)" if leading is None else str((*leading, N_BONES, 4))
+        raise SolverInputError(f"q_world_bone must have shape {want}, got {q.shape}")
+    n2 = np.einsum("...i,...i->...", q, q)
+    if not ((n2 >= _N2_LO) & (n2 <= _N2_HI)).all():  # NaN fails both comparisons
+        quat.check_unit(q, "q_world_bone")  # raises QuaternionError with the offending element
+    return q, n2
+
+
+def forward_kinematics(
+    skeleton: Skeleton, q_world_bone: ArrayLike, p_world_root: ArrayLike | None = None
+) -> Array:
+    """Joint positions (..., 15, 3) of rotations ``q_world_bone (..., 10, 4)`` with the root at
+    ``p_world_root (..., 3)`` (default the origin): Eq. 9 chained from the root, no anchoring."""
+    q, n2 = _check_q(q_world_bone, None)
+    g = kinematic_matrix(skeleton)
+    qn = q / np.sqrt(n2)[..., None]
+    outer = (qn[..., :, None] * qn[..., None, :]).reshape((*q.shape[:-2], N_BONES * 16))
+    rel = (outer @ g).reshape((*q.shape[:-2], len(JOINTS), 3))
+    if p_world_root is None:
+        return rel
+    root = np.asarray(p_world_root, dtype=np.float64)
+    return rel + root[..., None, :]
+
+
+def _check_root(p_world_root: ArrayLike | None) -> Array | None:
+    if p_world_root is None:
+        return None
+    try:
+        root = np.array(p_world_root, dtype=np.float64)
+    except (TypeError, ValueError) as e:
+        raise SolverInputError(f"p_world_root is not numeric: {e}") from None
+    if root.shape != (3,) or not np.all(np.isfinite(root)):
+        raise SolverInputError(f"p_world_root must be 3 finite numbers, got {root!r}")
+    return root
+
+
+def _initial_anchor(
+    skeleton: Skeleton, rel0: Array, planted: int, p_world_root: Array | None
+) -> list[float]:
+    """World position of the planted ankle before the first frame's pull-back."""
+    ankle = rel0[_ANKLES[planted]]
+    if p_world_root is None:
+        return [float(ankle[0]), float(ankle[1]), skeleton.ankle_height_m]
+    return [float(v) for v in p_world_root + ankle]
+
+
+class FootAnchoredSolver:
+    """Live solver: one :meth:`step` per frame, holding the plant state between frames.
+
+    Parameters
+    ----------
+    skeleton : Skeleton
+        Bone geometry (:meth:`Skeleton.from_body`, or a motion rig).
+    params : SolverParams
+        ``planted_epsilon_m`` (the switch hysteresis) and ``pullback_fraction``.
+    """
+
+    def __init__(self, skeleton: Skeleton, params: SolverParams | None = None) -> None:
+        self.skeleton = skeleton
+        self.params = params if params is not None else SolverParams()
+        self._g = kinematic_matrix(skeleton)
+        self._eps = float(self.params.planted_epsilon_m)
+        self._keep = 1.0 - float(self.params.pullback_fraction)
+        self._floor = skeleton.ankle_height_m
+        self.reset()
+
+    def reset(self, p_world_root: ArrayLike | None = None) -> None:
+        """Forget the plant: the next frame plants its lower ankle, with the root at
+        ``p_world_root`` if given, else above the origin with the planted ankle on the floor."""
+        self._p_root0 = _check_root(p_world_root)
+        self._planted: int | None = None
+        self._anchor = [0.0, 0.0, 0.0]
+
+    @property
+    def planted(self) -> int | None:
+        """The planted foot (:data:`PLANTED_LEFT` / :data:`PLANTED_RIGHT`), None before a frame."""
+        return self._planted
+
+    def step(self, q_world_bone: ArrayLike) -> Pose:
+        """Solve one frame from its ten bone rotations ``(10, 4)`` (unit ``(w, x, y, z)``).
+
+        Raises :class:`~imumocap.errors.QuaternionError` for NaN, zero or non-unit rotations and
+        :class:`SolverInputError` for a wrong shape; the state is unchanged then.
+        """
+        q, n2 = _check_q(q_world_bone, ())
+        qn = q / np.sqrt(n2)[:, None]
+        rel = ((qn[:, :, None] * qn[:, None, :]).reshape(N_BONES * 16) @ self._g).reshape(-1, 3)
+        (lx, ly, lz), (rx, ry, rz) = rel[_ANKLES, :].tolist()
+        a = self._anchor
+        d = rz - lz
+        if self._planted is None:
+            self._planted = PLANTED_RIGHT if d < 0.0 else PLANTED_LEFT
+            self._anchor = a = _initial_anchor(self.skeleton, rel, self._planted, self._p_root0)
+        elif self._planted == PLANTED_LEFT:
+            if d < -self._eps:  # the right ankle is lower by more than epsilon (IV.F.2)
+                a[0] += rx - lx
+                a[1] += ry - ly
+                a[2] += d
+                self._planted = PLANTED_RIGHT
+        elif d > self._eps:
+            a[0] += lx - rx
+            a[1] += ly - ry
+            a[2] -= d
+            self._planted = PLANTED_LEFT
+        # Pull the planted foot (and the body with it) part of the way back to the floor.
+        a[2] = self._floor + self._keep * (a[2] - self._floor)
+        if self._planted == PLANTED_LEFT:
+            root = (a[0] - lx, a[1] - ly, a[2] - lz)  # Eq. 10: up the planted leg to the root
+        else:
+            root = (a[0] - rx, a[1] - ry, a[2] - rz)
+        return Pose(qn, rel + root, self._planted)  # Eq. 9 for every other joint
+
+
+def _pullback(s: Array, e_before: float, keep: float) -> Array:
+    """Solve ``e(t) = keep * (e(t-1) + s(t))`` with ``e(-1) = e_before``, vectorised.
+
+    Within a block starting at ``t0``: ``e(t0 + i) = keep^(i+1) (e(t0-1) + sum_k<=i s(t0+k)
+    keep^-k)``; blocks are short enough that ``keep^-k`` stays finite.
+    """
+    n = s.shape[0]
+    if keep == 0.0:
+        return np.zeros(n)
+    if keep == 1.0:
+        return e_before + np.cumsum(s)
+    block = int(max(1, min(n, 250.0 / -np.log10(keep))))
+    powers = keep ** np.arange(1, block + 1, dtype=np.float64)  # keep^(i+1)
+    inverse = keep ** -np.arange(block, dtype=np.float64)  # keep^-i
+    e = np.empty(n)
+    prev = e_before
+    for t0 in range(0, n, block):
+        seg = s[t0 : t0 + block]
+        m = seg.shape[0]
+        e[t0 : t0 + m] = powers[:m] * (prev + np.cumsum(seg * inverse[:m]))
+        prev = float(e[t0 + m - 1])
+    return e
+
+
+def solve_batch(
+    skeleton: Skeleton,
+    params: SolverParams | None,
+    t_s: ArrayLike,
+    q_world_bone: ArrayLike,
+    p_world_root0: ArrayLike | None = None,
+) -> PoseSequence:
+    """Solve a whole recording at once; equal to :class:`FootAnchoredSolver` stepped frame by
+    frame (to rounding).
+
+    The switch test "the other ankle is lower than the planted one by epsilon" depends only on
+    ``d(t) = z_ankle_r - z_ankle_l`` relative to the root, so the plant is a hysteresis on ``d``
+    (a forward fill of the last trigger). The anchor moves only at switches (cumulative sums of
+    the jumps) and its height error follows ``e(t) = (1 - f) (e(t-1) + s(t))``.
+
+    Parameters
+    ----------
+    t_s : ndarray (T,)
+        Frame times, seconds, finite and non-decreasing.
+    q_world_bone : ndarray (T, 10, 4)
+        Bone rotations, unit ``(w, x, y, z)``.
+    p_world_root0 : ndarray (3,), optional
+        Root position at the first frame (before its pull-back); default above the origin with
+        the planted ankle on the floor.
+    """
+    params = params if params is not None else SolverParams()
+    t = np.asarray(t_s, dtype=np.float64)
+    if t.ndim != 1 or t.shape[0] == 0:
+        raise SolverInputError(f"t_s must be a non-empty 1-D array, got shape {t.shape}")
+    n = t.shape[0]
+    if not np.all(np.isfinite(t)) or np.any(np.diff(t) < 0.0):
+        raise SolverInputError("t_s must be finite and non-decreasing")
+    q, n2 = _check_q(q_world_bone, (n,))
+    qn = q / np.sqrt(n2)[..., None]
+
+    g = kinematic_matrix(skeleton)
+    rel = np.empty((n, len(JOINTS), 3))
+    for b0 in range(0, n, _BLOCK):
+        qb = qn[b0 : b0 + _BLOCK]
+        outer = (qb[:, :, :, None] * qb[:, :, None, :]).reshape(-1, N_BONES * 16)
+        rel[b0 : b0 + _BLOCK] = (outer @ g).reshape(-1, len(JOINTS), 3)
+
+    # Plant state: hysteresis on d(t), the same comparisons as the live solver.
+    ankles = rel[:, _ANKLES, :]  # (T, 2, 3): left, right
+    d = ankles[:, 1, 2] - ankles[:, 0, 2]
+    eps = float(params.planted_epsilon_m)
+    first = PLANTED_RIGHT if d[0] < 0.0 else PLANTED_LEFT
+    trigger = np.where(d < -eps, PLANTED_RIGHT, np.where(d > eps, PLANTED_LEFT, -1))
+    trigger[0] = first
+    last = np.maximum.accumulate(np.where(trigger >= 0, np.arange(n), 0))
+    planted = trigger[last].astype(np.int8)
+
+    # Anchor (the planted ankle, world): jumps at switches by (new ankle - old ankle).
+    idx = np.arange(n)
+    p_planted = ankles[idx, planted]
+    previous = np.concatenate((planted[:1], planted[:-1]))
+    jump = np.where(
+        (planted != previous)[:, None], p_planted - ankles[idx, previous], 0.0
+    )  # (T, 3)
+    a0 = _initial_anchor(skeleton, rel[0], int(planted[0]), _check_root(p_world_root0))
+    floor = skeleton.ankle_height_m
+    anchor = np.empty((n, 3))
+    anchor[:, 0] = a0[0] + np.cumsum(jump[:, 0])
+    anchor[:, 1] = a0[1] + np.cumsum(jump[:, 1])
+    keep = 1.0 - float(params.pullback_fraction)
+    anchor[:, 2] = floor + _pullback(jump[:, 2], a0[2] - floor, keep)
+
+    p_world_joint = rel + (anchor - p_planted)[:, None, :]
+    return PoseSequence(t, qn, p_world_joint, planted)
