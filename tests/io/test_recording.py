@@ -1,0 +1,519 @@
+"""Native recording format: round trips, crash safety, damaged files, bad files."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import struct
+import subprocess
+import sys
+import threading
+import time
+import warnings
+import zlib
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from imumocap.errors import RecordingError
+from imumocap.io import recording as recmod
+from imumocap.io.recording import (
+    CHUNK_HEAD_SIZE,
+    MAGIC,
+    SAMPLE_RECORD_SIZE,
+    Recorder,
+    Recording,
+    RecordingWarning,
+    read_recording,
+    write_recording,
+)
+from imumocap.sensors.sample import Sample
+
+T0_NS = 5_000_000_000_000  # an arbitrary monotonic start time
+
+
+def _random_samples(rng: np.random.Generator, n: int, channels=(13, 14, 15)) -> list[Sample]:
+    q = rng.normal(size=(n, 4))
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    out = []
+    seq = {c: 0 for c in channels}
+    for i in range(n):
+        ch = channels[i % len(channels)]
+        accel = tuple(float(v) for v in rng.normal(size=3)) if i % 2 else None
+        gyro = tuple(float(v) for v in rng.normal(size=3)) if i % 3 else None
+        out.append(
+            Sample(
+                channel=ch,
+                t_ns=T0_NS + i * 1_000_003,
+                q_ref_sensor=tuple(float(v) for v in q[i]),
+                seq=seq[ch],
+                device_t_us=None if i % 4 == 0 else 1000 * i + 7,
+                accel=accel,
+                gyro=gyro,
+            )
+        )
+        seq[ch] += 1
+    return out
+
+
+def _assert_matches(rec: Recording, samples: list[Sample]) -> None:
+    assert len(rec) == len(samples)
+    t = np.array([(s.t_ns - T0_NS) / 1e9 for s in samples])
+    np.testing.assert_array_equal(rec.t_s, t)
+    np.testing.assert_array_equal(rec.channel, [s.channel for s in samples])
+    np.testing.assert_array_equal(rec.q_ref_sensor, [s.q_ref_sensor for s in samples])
+    np.testing.assert_array_equal(rec.seq, [s.seq for s in samples])
+    np.testing.assert_array_equal(
+        rec.device_t_us, [-1 if s.device_t_us is None else s.device_t_us for s in samples]
+    )
+    nan3 = (np.nan,) * 3
+    # accel/gyro are stored as float32: compare at float32 resolution.
+    acc = np.array([s.accel or nan3 for s in samples], dtype=np.float32)
+    gyr = np.array([s.gyro or nan3 for s in samples], dtype=np.float32)
+    np.testing.assert_array_equal(rec.accel, acc.astype(np.float64))
+    np.testing.assert_array_equal(rec.gyro, gyr.astype(np.float64))
+
+
+# -- round trips -----------------------------------------------------------------------------
+
+
+def test_round_trip_samples_events_and_header(tmp_path: Path) -> None:
+    rng = np.random.default_rng(1)
+    samples = _random_samples(rng, 3000)
+    path = tmp_path / "a.imurec"
+    with Recorder(
+        path,
+        {"body": {"height_m": 1.8}},
+        channel_to_bone={13: "pelvis", 14: "torso"},
+        sample_rate_hz=100.0,
+        start_ns=T0_NS,
+    ) as r:
+        r.add_event("phase", T0_NS + 10, name="attention")
+        for s in samples[:1500]:
+            r.add_sample(s)
+        r.add_event("sample", T0_NS + 4_000_000_000, pose="attention")
+        r.add_event("disconnect", T0_NS + 4_500_000_000, channel=14, reason="timeout")
+        r.add_note("player sneezed", T0_NS + 4_600_000_000)
+        for s in samples[1500:]:
+            r.add_sample(s)
+    rec = read_recording(path)
+    _assert_matches(rec, samples)
+    assert rec.complete and rec.skipped_bytes == 0
+    assert rec.events == (
+        (10e-9, "phase", {"name": "attention"}),
+        (4.0, "sample", {"pose": "attention"}),
+        (4.5, "disconnect", {"channel": 14, "reason": "timeout"}),
+        (4.6, "note", {"text": "player sneezed"}),
+    )
+    assert rec.header["format_version"] == recmod.FORMAT_VERSION
+    assert rec.header["meta"] == {"body": {"height_m": 1.8}}
+    assert rec.channel_to_bone() == {13: "pelvis", 14: "torso"}
+    assert rec.header["sample_rate_hz"] == 100.0
+    assert rec.header["start_monotonic_ns"] == T0_NS
+    assert rec.channels() == [13, 14, 15]
+    sub = rec.samples_for(14)
+    _assert_matches(sub, [s for s in samples if s.channel == 14])
+    # Samples back out as the same tuples (float32 accel/gyro aside).
+    back = list(rec.iter_samples(T0_NS))
+    assert [b.q_ref_sensor for b in back] == [s.q_ref_sensor for s in samples]
+    assert [b.t_ns for b in back] == [s.t_ns for s in samples]
+    assert [b.device_t_us for b in back] == [s.device_t_us for s in samples]
+    assert [b.accel is None for b in back] == [s.accel is None for s in samples]
+
+
+def test_empty_recording_reads_as_empty(tmp_path: Path) -> None:
+    path = tmp_path / "empty.imurec"
+    Recorder(path).close()
+    rec = read_recording(path)
+    assert len(rec) == 0 and rec.q_ref_sensor.shape == (0, 4) and rec.accel.shape == (0, 3)
+    assert rec.complete and rec.events == () and rec.channels() == []
+
+
+def test_write_recording_round_trip(tmp_path: Path) -> None:
+    rng = np.random.default_rng(2)
+    samples = _random_samples(rng, 500)
+    src = tmp_path / "src.imurec"
+    with Recorder(src, {"k": 1}, start_ns=T0_NS) as r:
+        for s in samples:
+            r.add_sample(s)
+        r.add_event("sample", T0_NS + 200_000_000, pose="tpose")
+    rec = read_recording(src)
+    dst = tmp_path / "dst.imurec"
+    write_recording(rec, dst)
+    again = read_recording(dst)
+    for name in ("t_s", "channel", "q_ref_sensor", "seq", "device_t_us", "accel", "gyro"):
+        np.testing.assert_array_equal(getattr(again, name), getattr(rec, name), err_msg=name)
+    assert again.events == rec.events
+    assert again.header["meta"] == {"k": 1}
+    with pytest.raises(RecordingError, match="already exists"):
+        write_recording(rec, dst)
+
+
+def test_concurrent_producers_lose_nothing(tmp_path: Path) -> None:
+    path = tmp_path / "threads.imurec"
+    n_per = 5000
+    r = Recorder(path, start_ns=T0_NS, flush_interval_s=0.02)
+    start = threading.Barrier(4)
+
+    def produce(ch: int) -> None:
+        start.wait()
+        for i in range(n_per):
+            r.add_sample(Sample(ch, T0_NS + i, (1.0, 0.0, 0.0, 0.0), i))
+
+    threads = [threading.Thread(target=produce, args=(ch,)) for ch in range(4)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    r.close()
+    rec = read_recording(path)
+    assert len(rec) == 4 * n_per
+    for ch in range(4):
+        np.testing.assert_array_equal(rec.samples_for(ch).seq, np.arange(n_per))
+
+
+def test_file_is_readable_while_recording(tmp_path: Path) -> None:
+    path = tmp_path / "live.imurec"
+    r = Recorder(path, start_ns=T0_NS, flush_interval_s=0.05)
+    try:
+        for i in range(100):
+            r.add_sample(Sample(13, T0_NS + i, (1.0, 0.0, 0.0, 0.0), i))
+        deadline = time.monotonic() + 10.0
+        n = 0
+        while time.monotonic() < deadline:
+            rec = read_recording(path)
+            n = len(rec)
+            if n == 100:
+                break
+            time.sleep(0.01)
+        assert n == 100
+        assert not rec.complete  # no end chunk yet
+    finally:
+        r.close()
+    assert read_recording(path).complete
+
+
+def test_bad_sample_is_counted_not_fatal(tmp_path: Path) -> None:
+    path = tmp_path / "bad.imurec"
+    with Recorder(path, start_ns=T0_NS) as r:
+        r.add_sample(Sample(13, T0_NS, (1.0, 0.0, 0.0, 0.0), 0))
+        r.add_sample(Sample(13, T0_NS + 1, (1.0, 0.0), 1))  # type: ignore[arg-type]
+        r.add_sample(Sample(70000, T0_NS + 2, (1.0, 0.0, 0.0, 0.0), 2))  # channel > uint16
+        r.add_sample(Sample(13, T0_NS + 3, (1.0, 0.0, 0.0, 0.0), 3))
+    assert r.status()["bad_samples"] == 2
+    np.testing.assert_array_equal(read_recording(path).seq, [0, 3])
+
+
+def test_events_must_be_json_and_recorder_open(tmp_path: Path) -> None:
+    r = Recorder(tmp_path / "e.imurec")
+    with pytest.raises(RecordingError, match="not plain JSON"):
+        r.add_event("note", None, text=object())
+    with pytest.raises(RecordingError, match="not plain JSON"):
+        r.add_event("note", None, value=float("nan"))
+    r.close()
+    r.close()  # idempotent
+    with pytest.raises(RecordingError, match="closed"):
+        r.add_event("note", None, text="late")
+    r.add_sample(Sample(13, 0, (1.0, 0.0, 0.0, 0.0)))  # dropped, counted, no exception
+    assert r.status()["dropped_after_close"] == 1
+
+
+def test_wizard_events_and_calibration_times(tmp_path: Path) -> None:
+    path = tmp_path / "cal.imurec"
+    t0_s = T0_NS / 1e9
+    with Recorder(path, start_ns=T0_NS) as r:
+        for kind, name, dt in [
+            ("phase", "attention", 0.0),
+            ("sample", "attention", 4.0),
+            ("phase", "tpose", 4.0),
+            ("sample", "tpose", 8.0),
+            ("sample", "attention_final", 12.0),
+            ("recalibrate", "", 30.0),
+            ("sample", "attention", 34.0),
+            ("sample", "tpose", 38.0),
+            ("sample", "bow", 42.0),
+            ("sample", "attention_final", 46.0),
+        ]:
+            if kind == "recalibrate":
+                r.add_event(kind, T0_NS + int(dt * 1e9))
+            else:
+                r.add_wizard_event((kind, name, t0_s + dt))
+    rec = read_recording(path)
+    first = rec.calibration_times()
+    assert first.keys() == {"attention", "tpose", "attention_final"}
+    for pose, t in {"attention": 4.0, "tpose": 8.0, "attention_final": 12.0}.items():
+        assert abs(first[pose] - t) < 1e-6
+    last = rec.calibration_times(-1)
+    assert abs(last["bow"] - 42.0) < 1e-6 and abs(last["attention_final"] - 46.0) < 1e-6
+    assert len(rec.calibration_runs()) == 2
+    with pytest.raises(RecordingError, match="no run 5"):
+        rec.calibration_times(5)
+    assert [e[2] for e in rec.events_of("phase")] == [{"name": "attention"}, {"name": "tpose"}]
+
+
+def test_from_arrays_defaults_and_validation() -> None:
+    rec = Recording.from_arrays([0.0, 0.1, 0.2], [13, 14, 13], np.tile([1.0, 0, 0, 0], (3, 1)))
+    np.testing.assert_array_equal(rec.seq, [0, 0, 1])
+    assert np.isnan(rec.accel).all() and (rec.device_t_us == -1).all()
+    assert not rec.t_s.flags.writeable
+    with pytest.raises(ValueError, match="q_ref_sensor"):
+        Recording.from_arrays([0.0, 0.1], [13, 14], np.zeros((3, 4)))
+
+
+# -- overwrite and creation errors -----------------------------------------------------------
+
+
+def test_never_overwrites_unless_told(tmp_path: Path) -> None:
+    path = tmp_path / "x.imurec"
+    path.write_bytes(b"precious")
+    with pytest.raises(RecordingError, match="already exists") as e:
+        Recorder(path)
+    assert "\n" not in str(e.value)
+    assert path.read_bytes() == b"precious"
+    Recorder(path, overwrite=True).close()
+    assert read_recording(path).complete
+
+
+def test_missing_folder_is_one_line_error(tmp_path: Path) -> None:
+    with pytest.raises(RecordingError, match="does not exist"):
+        Recorder(tmp_path / "nope" / "x.imurec")
+
+
+@pytest.mark.skipif(not os.path.exists("/dev/full"), reason="needs /dev/full")
+def test_disk_full_is_a_recording_error() -> None:
+    with pytest.raises(RecordingError, match="cannot write"):
+        Recorder("/dev/full", overwrite=True)
+
+
+# -- damaged files ---------------------------------------------------------------------------
+
+
+def _chunk_offsets(data: bytes) -> list[tuple[int, bytes, int]]:
+    """(offset, type, total size) of every chunk, walked independently of the reader."""
+    pos = data.index(b"\n", len(MAGIC)) + 1
+    out = []
+    while pos < len(data):
+        kind = data[pos : pos + 1]
+        (length,) = struct.unpack_from("<I", data, pos + 1)
+        out.append((pos, kind, CHUNK_HEAD_SIZE + length))
+        pos += CHUNK_HEAD_SIZE + length
+    return out
+
+
+@pytest.fixture
+def chunked(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> tuple[Path, bytes, list]:
+    """A 350-sample recording in sample chunks of 100, 100, 100, 50 plus an event chunk."""
+    monkeypatch.setattr(recmod, "MAX_RECORDS_PER_CHUNK", 100)
+    rec = Recording.from_arrays(
+        np.arange(350) * 0.01,
+        np.full(350, 13),
+        np.tile([1.0, 0.0, 0.0, 0.0], (350, 1)),
+        events=[(0.5, "note", {"text": "hi"})],
+    )
+    path = tmp_path / "c.imurec"
+    write_recording(rec, path)
+    data = path.read_bytes()
+    chunks = _chunk_offsets(data)
+    assert [c[1] for c in chunks] == [b"E", b"S", b"S", b"S", b"S", b"Z"]
+    return path, data, chunks
+
+
+def _read_warned(path: Path) -> tuple[Recording, str]:
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        rec = read_recording(path)
+    msgs = [str(w.message) for w in caught if issubclass(w.category, RecordingWarning)]
+    assert len(msgs) == 1, msgs
+    return rec, msgs[0]
+
+
+@pytest.mark.parametrize("cut_into", [1, 4, CHUNK_HEAD_SIZE, CHUNK_HEAD_SIZE + 79, -1])
+def test_truncated_tail_keeps_whole_chunks(chunked, cut_into: int) -> None:
+    path, data, chunks = chunked
+    off, _kind, size = chunks[4]  # the last sample chunk (50 records)
+    cut = off + (cut_into if cut_into > 0 else size - 1)
+    path.write_bytes(data[:cut])
+    rec, msg = _read_warned(path)
+    assert len(rec) == 300
+    np.testing.assert_array_equal(rec.seq, np.arange(300))
+    assert rec.skipped_bytes == cut - off
+    assert f"skipped the last {cut - off} bytes" in msg
+    assert not rec.complete
+    assert rec.events == ((0.5, "note", {"text": "hi"}),)
+
+
+def test_cut_at_chunk_boundary_is_silent_but_incomplete(chunked) -> None:
+    path, data, chunks = chunked
+    path.write_bytes(data[: chunks[-1][0]])  # a killed recorder: everything but the end chunk
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        rec = read_recording(path)
+    assert len(rec) == 350 and rec.skipped_bytes == 0 and not rec.complete
+
+
+@pytest.mark.parametrize("where", ["payload", "length", "type", "crc"])
+def test_corrupt_chunk_stops_reading_there(chunked, where: str) -> None:
+    path, data, chunks = chunked
+    off, _kind, _size = chunks[3]  # third sample chunk
+    bad = bytearray(data)
+    pos = {"payload": off + CHUNK_HEAD_SIZE + 37, "length": off + 2, "type": off, "crc": off + 6}
+    bad[pos[where]] ^= 0x40
+    path.write_bytes(bytes(bad))
+    rec, msg = _read_warned(path)
+    assert len(rec) == 200
+    assert rec.skipped_bytes == len(data) - off
+    assert "byte" in msg
+
+
+def test_huge_length_is_corruption_not_allocation(chunked) -> None:
+    path, data, chunks = chunked
+    off = chunks[2][0]
+    bad = bytearray(data)
+    bad[off + 1 : off + 5] = struct.pack("<I", 0xFFFFFFF0)
+    path.write_bytes(bytes(bad))
+    rec, msg = _read_warned(path)
+    assert len(rec) == 100 and "impossible chunk length" in msg
+
+
+def test_sample_chunk_with_partial_record_is_corrupt(chunked) -> None:
+    path, data, chunks = chunked
+    off, _kind, _size = chunks[-1]
+    payload = b"\0" * (SAMPLE_RECORD_SIZE + 3)
+    path.write_bytes(data[:off] + recmod.encode_chunk(b"S", payload))
+    rec, msg = _read_warned(path)
+    assert len(rec) == 350 and "whole number of records" in msg
+
+
+def test_trailing_garbage_is_skipped(chunked) -> None:
+    path, data, _chunks = chunked
+    path.write_bytes(data + b"garbage!!!!!!!!!")
+    rec, _msg = _read_warned(path)
+    assert len(rec) == 350 and rec.skipped_bytes == 16
+
+
+def test_unknown_chunk_type_is_skipped(chunked) -> None:
+    path, data, chunks = chunked
+    off = chunks[2][0]
+    extra = recmod.encode_chunk(b"X", b"from a newer minor version")
+    path.write_bytes(data[:off] + extra + data[off:])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        rec = read_recording(path)
+    assert len(rec) == 350 and rec.complete
+
+
+def test_crc_covers_type_and_length() -> None:
+    chunk = recmod.encode_chunk(b"E", b"[]")
+    kind, length, crc = struct.unpack_from("<cII", chunk)
+    assert (kind, length) == (b"E", 2)
+    assert crc == zlib.crc32(b"E" + struct.pack("<I", 2) + b"[]")
+
+
+# -- bad files -------------------------------------------------------------------------------
+
+
+def _header(**over) -> bytes:
+    h = {"format": "imumocap-recording", "format_version": 1, "start_monotonic_ns": 0}
+    h.update(over)
+    return MAGIC + json.dumps(h).encode() + b"\n"
+
+
+@pytest.mark.parametrize(
+    ("content", "match"),
+    [
+        (None, "no such recording"),
+        (b"", "not an imumocap recording"),
+        (b"\x00\x01\x02binary junk" * 10, "not an imumocap recording"),
+        (b"t_s,channel,qw,qx,qy,qz\n0,13,1,0,0,0\n", "CSV stream"),
+        (MAGIC + b'{"format_version": 1', "header is truncated"),
+        (MAGIC + b"{not json}\n", "not valid JSON"),
+        (MAGIC + b"[1, 2]\n", "not a JSON object"),
+        (_header(format_version=99), "version 99 is not supported"),
+        (_header(format_version=None), "version None is not supported"),
+        (_header(start_monotonic_ns="x"), "no start_monotonic_ns"),
+    ],
+)
+def test_bad_file_is_one_line_recording_error(tmp_path: Path, content, match: str) -> None:
+    path = tmp_path / "bad.imurec"
+    if content is not None:
+        path.write_bytes(content)
+    with pytest.raises(RecordingError, match=match) as e:
+        read_recording(path)
+    assert "\n" not in str(e.value)
+    assert str(path) in str(e.value)
+
+
+def test_folder_is_not_a_recording(tmp_path: Path) -> None:
+    with pytest.raises(RecordingError, match="is a folder"):
+        read_recording(tmp_path)
+
+
+# -- crash safety: kill -9 of a recording process --------------------------------------------
+
+_CHILD = r"""
+import sys, time
+from imumocap.io.recording import Recorder
+from imumocap.sensors.sample import Sample
+
+rec = Recorder(sys.argv[1])
+print("ready", flush=True)
+period_ns = 1_000_000  # ~1 kHz
+n = 0
+next_ns = time.monotonic_ns()
+while True:
+    now = time.monotonic_ns()
+    rec.add_sample(Sample(13, now, (1.0, 0.0, 0.0, 0.0), n))
+    n += 1
+    # Handed over: sample n-1 at time now (the parent keeps the last complete line).
+    sys.stdout.write(f"{n} {now}\n")
+    sys.stdout.flush()
+    next_ns += period_ns
+    delay = next_ns - time.monotonic_ns()
+    if delay > 0:
+        time.sleep(delay / 1e9)
+"""
+
+
+def test_kill_9_loses_at_most_half_a_second(tmp_path: Path) -> None:
+    script = tmp_path / "child.py"
+    script.write_text(_CHILD)
+    path = tmp_path / "killed.imurec"
+    proc = subprocess.Popen(
+        [sys.executable, str(script), str(path)], stdout=subprocess.PIPE, text=True
+    )
+    lines: list[str] = []
+    ready = threading.Event()
+
+    def pump() -> None:
+        assert proc.stdout is not None
+        for line in proc.stdout:
+            if line.startswith("ready"):
+                ready.set()
+            else:
+                lines.append(line)
+
+    reader = threading.Thread(target=pump, daemon=True)
+    reader.start()
+    try:
+        assert ready.wait(30.0), "child did not start"
+        time.sleep(1.5)  # the point of the test: let it record for a while
+        os.kill(proc.pid, signal.SIGKILL)
+    finally:
+        proc.wait(10.0)
+        reader.join(10.0)
+    assert proc.returncode == -signal.SIGKILL
+    last = [ln for ln in lines if ln.endswith("\n")][-1]
+    handed, t_last_ns = (int(v) for v in last.split())
+    assert handed > 300, f"child produced only {handed} samples"
+    with warnings.catch_warnings(record=True):
+        warnings.simplefilter("always")  # a kill mid-write may leave a torn last chunk
+        rec = read_recording(path)
+    assert not rec.complete
+    # Whatever survived is an unbroken prefix of what was handed over.
+    np.testing.assert_array_equal(rec.seq, np.arange(len(rec)))
+    t0 = rec.header["start_monotonic_ns"]
+    t_kept_ns = t0 + round(rec.t_s[-1] * 1e9) if len(rec) else t0
+    lost_s = (t_last_ns - t_kept_ns) / 1e9
+    assert lost_s <= 0.5, f"lost {lost_s:.3f} s ({handed - len(rec)} of {handed} samples)"
