@@ -1,0 +1,230 @@
+"""Text line protocols for hobbyist sensors: the checksummed ``$Q`` line, plain CSV, i2cdevlib.
+
+Pure byte handling, no I/O. Accepted lines (one per ``\\n``; a trailing ``\\r`` is ignored):
+
+``$Q,<id>,<t_ms>,<w>,<x>,<y>,<z>*HH``
+    The generic line this project defines for DIY sensors: decimal sensor id (0-255), the
+    sender's clock in milliseconds (uint32, wraps), quaternion **w first**. ``*HH`` is the
+    NMEA-style XOR of every byte between ``$`` and ``*`` in hex; it is optional on input, but a
+    present one must match. ``$QX`` carries the same fields with the quaternion x first
+    (``x, y, z, w``).
+``quat\\t<w>\\t<x>\\t<y>\\t<z>``
+    i2cdevlib's MPU6050 ``OUTPUT_READABLE_QUATERNION`` text.
+``Quaternion: <w>, <x>, <y>, <z>``
+    Adafruit's BNO055 example.
+``<a>,<b>,<c>,<d>[,extra...]``
+    Plain CSV in a configurable component order (``wxyz`` or ``xyzw``); extra columns are
+    ignored, e.g. SparkFun's BNO080 ``x,y,z,w,accuracy``. Reported as ``default_id``.
+
+Lines that match none of these are skipped (counted). Quaternions whose norm is outside
+0.9-1.1, or with NaN/infinite components, are rejected (counted, never emitted); the others are
+normalised and converted to (w, x, y, z) here.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Literal, NamedTuple
+
+from imumocap.sensors.sample import Quat
+
+#: Accepted range of a line quaternion's norm before normalisation.
+NORM_MIN = 0.9
+NORM_MAX = 1.1
+#: Longer lines are dropped (a stream without newlines must not grow the buffer forever).
+MAX_LINE_BYTES = 256
+
+Order = Literal["wxyz", "xyzw"]
+
+
+class LineRecord(NamedTuple):
+    """One decoded line."""
+
+    sensor_id: int
+    #: Sender clock in microseconds (``t_ms * 1000``), ``None`` when the line has none.
+    device_t_us: int | None
+    #: Unit quaternion (w, x, y, z).
+    q_ref_sensor: Quat
+
+
+def nmea_checksum(body: bytes) -> int:
+    """XOR of the bytes (those between ``$`` and ``*``)."""
+    c = 0
+    for b in body:
+        c ^= b
+    return c
+
+
+def format_q_line(
+    sensor_id: int, t_ms: int, q_wxyz: Sequence[float], x_first: bool = False
+) -> bytes:
+    """One ``$Q`` (or ``$QX``) line with checksum and CRLF, as a sender writes it."""
+    w, x, y, z = (float(c) for c in q_wxyz)
+    comps = (x, y, z, w) if x_first else (w, x, y, z)
+    tag = "QX" if x_first else "Q"
+    body = f"{tag},{sensor_id},{t_ms & 0xFFFFFFFF}," + ",".join(f"{c:.6f}" for c in comps)
+    raw = body.encode("ascii")
+    return b"$" + raw + b"*" + f"{nmea_checksum(raw):02X}".encode() + b"\r\n"
+
+
+def unit_from(a: float, b: float, c: float, d: float, order: Order) -> Quat | None:
+    """Four components in ``order`` to a unit (w, x, y, z), or ``None`` if rejected."""
+    w, x, y, z = (a, b, c, d) if order == "wxyz" else (d, a, b, c)
+    n2 = w * w + x * x + y * y + z * z
+    if not NORM_MIN * NORM_MIN <= n2 <= NORM_MAX * NORM_MAX:  # NaN fails too
+        return None
+    n = math.sqrt(n2)
+    return (w / n, x / n, y / n, z / n)
+
+
+class _Skip(Exception):
+    pass
+
+
+def _floats(parts: Sequence[str]) -> tuple[float, float, float, float]:
+    try:
+        a, b, c, d = (float(p) for p in parts)
+    except ValueError:
+        raise _Skip from None
+    return a, b, c, d
+
+
+class LineParser:
+    """Decode quaternion text lines from a byte stream.
+
+    Parameters
+    ----------
+    csv_order : {"wxyz", "xyzw"} or None
+        Component order of plain CSV lines; ``None`` ignores plain CSV.
+    default_id : int
+        Sensor id reported for formats that carry none (CSV, i2cdevlib, Adafruit).
+
+    Running totals: :attr:`records`, :attr:`skipped` (lines of no known format),
+    :attr:`checksum_errors`, :attr:`invalid` (bad quaternions); :attr:`rejects` lists, after
+    each :meth:`feed`, ``(sensor_id, reason)`` for frames that were recognised but dropped.
+    """
+
+    def __init__(self, csv_order: Order | None = "wxyz", default_id: int = 0) -> None:
+        if csv_order not in ("wxyz", "xyzw", None):
+            raise ValueError(f"csv_order must be 'wxyz', 'xyzw' or None, got {csv_order!r}")
+        self.csv_order = csv_order
+        self.default_id = default_id
+        self._buf = bytearray()
+        self._overflow = False
+        self.records = 0
+        self.skipped = 0
+        self.checksum_errors = 0
+        self.invalid = 0
+        self.rejects: list[tuple[int, str]] = []
+
+    def reset(self) -> None:
+        self._buf.clear()
+        self._overflow = False
+
+    def feed(self, data: bytes | bytearray | memoryview) -> list[LineRecord]:
+        """Add bytes; return the records of the lines they complete (never raises)."""
+        self.rejects = []
+        out: list[LineRecord] = []
+        buf = self._buf
+        buf += data
+        start = 0
+        while True:
+            nl = buf.find(b"\n", start)
+            if nl < 0:
+                break
+            line = bytes(buf[start:nl])
+            start = nl + 1
+            if self._overflow:  # the tail of an over-long line
+                self._overflow = False
+                self.skipped += 1
+                continue
+            rec = self._line(line)
+            if rec is not None:
+                out.append(rec)
+        del buf[:start]
+        if len(buf) > MAX_LINE_BYTES:
+            buf.clear()
+            self._overflow = True
+        self.records += len(out)
+        return out
+
+    def _line(self, raw: bytes) -> LineRecord | None:
+        if raw.endswith(b"\r"):
+            raw = raw[:-1]
+        raw = raw.strip()
+        if not raw:
+            return None
+        if len(raw) > MAX_LINE_BYTES:
+            self.skipped += 1
+            return None
+        try:
+            text = raw.decode("ascii")
+            if text.startswith("$"):
+                return self._q_line(raw)
+            if text.startswith("quat"):
+                parts = text.split()
+                if parts[0] != "quat" or len(parts) != 5:
+                    raise _Skip
+                return self._emit(self.default_id, None, _floats(parts[1:]), "wxyz")
+            if text.startswith("Quaternion:"):
+                parts = [p.strip() for p in text[len("Quaternion:") :].split(",")]
+                if len(parts) != 4:
+                    raise _Skip
+                return self._emit(self.default_id, None, _floats(parts), "wxyz")
+            if self.csv_order is not None:
+                parts = text.split(",")
+                if len(parts) < 4:
+                    raise _Skip
+                vals = _floats(parts[:4])
+                for extra in parts[4:]:
+                    float(extra)  # extra columns must still be numbers
+                return self._emit(self.default_id, None, vals, self.csv_order)
+            raise _Skip
+        except (_Skip, UnicodeDecodeError, ValueError):
+            self.skipped += 1
+            return None
+
+    def _q_line(self, raw: bytes) -> LineRecord | None:
+        star = raw.rfind(b"*")
+        if star >= 0:
+            body = raw[1:star]
+            given = raw[star + 1 :]
+            if len(given) != 2:
+                raise _Skip
+            try:
+                expected = int(given, 16)
+            except ValueError:
+                raise _Skip from None
+        else:
+            body = raw[1:]
+            expected = None
+        parts = body.decode("ascii").split(",")
+        if len(parts) != 7 or parts[0] not in ("Q", "QX"):
+            raise _Skip
+        if not (parts[1].isdigit() and parts[2].isdigit()):
+            raise _Skip
+        sensor_id = int(parts[1])
+        t_ms = int(parts[2])
+        if sensor_id > 255 or t_ms > 0xFFFFFFFF:
+            raise _Skip
+        if expected is not None and nmea_checksum(body) != expected:
+            self.checksum_errors += 1
+            self.rejects.append((sensor_id, "checksum"))
+            return None
+        order: Order = "xyzw" if parts[0] == "QX" else "wxyz"
+        return self._emit(sensor_id, t_ms * 1000, _floats(parts[3:]), order)
+
+    def _emit(
+        self,
+        sensor_id: int,
+        device_t_us: int | None,
+        comps: tuple[float, float, float, float],
+        order: Order,
+    ) -> LineRecord | None:
+        q = unit_from(*comps, order)
+        if q is None:
+            self.invalid += 1
+            self.rejects.append((sensor_id, "invalid"))
+            return None
+        return LineRecord(sensor_id, device_t_us, q)
