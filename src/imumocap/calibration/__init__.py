@@ -1,1 +1,35 @@
-"""imumocap.calibration."""
+"""imumocap.calibration: sensor readings to bone rotations (paper Eq. 1-8) and the pose wizard.
+
+Pure: no threads, no I/O, no rendering. See ``docs/calibration.md`` for the maths in our frame.
+"""
+
+from imumocap.calibration.calibrate import (
+    Calibration,
+    CalibrationReport,
+    calibrate,
+    calibration_report,
+    heading_drift,
+    recalibrate_heading,
+)
+from imumocap.calibration.params import CalibrationParams, SmoothingParams
+from imumocap.calibration.remap import (
+    axis_remap_quat,
+    remap_to_world,
+    unity_from_world_point,
+    unity_from_world_quat,
+)
+
+__all__ = [
+    "Calibration",
+    "CalibrationParams",
+    "CalibrationReport",
+    "SmoothingParams",
+    "axis_remap_quat",
+    "calibrate",
+    "calibration_report",
+    "heading_drift",
+    "recalibrate_heading",
+    "remap_to_world",
+    "unity_from_world_point",
+    "unity_from_world_quat",
+]

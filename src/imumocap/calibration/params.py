@@ -6,6 +6,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Literal
 
+from imumocap.bones import BONES
+
 Vec3 = tuple[float, float, float]
 
 #: Each bone's intended rotation from the attention pose into the modified T-pose, as a rotation
@@ -47,6 +49,22 @@ class CalibrationParams:
     #: A bone whose sensor turned less than this between two poses is reported as not rotated.
     min_rotation_deg: float = field(default=10.0, metadata={"min": 1.0, "max": 80.0, "unit": "deg"})
 
+    def __post_init__(self) -> None:
+        _check_bones("tpose_rotvec_deg", self.tpose_rotvec_deg)
+        _check_bones("bow_rotvec_deg", self.bow_rotvec_deg)
+        missing = [b for b in BONES if b not in self.tpose_rotvec_deg]
+        if missing:
+            raise ValueError(f"tpose_rotvec_deg: no rotation for bone(s) {missing}")
+        for key, table in (
+            ("tpose_rotvec_deg", self.tpose_rotvec_deg),
+            ("bow_rotvec_deg", self.bow_rotvec_deg),
+        ):
+            for bone, v in table.items():
+                if len(v) != 3 or any(abs(c) > 180.0 for c in v):
+                    raise ValueError(
+                        f"{key}.{bone}: expected 3 angles within [-180, 180] deg, got {v}"
+                    )
+
 
 @dataclass(frozen=True)
 class SmoothingParams:
@@ -63,3 +81,16 @@ class SmoothingParams:
     d_cutoff_hz: float = field(default=1.0, metadata={"min": 0.01, "max": 100.0, "unit": "Hz"})
     #: Per-bone method overrides, e.g. ``{forearm_r: one_euro}``.
     per_bone: dict[str, Literal["none", "blend", "one_euro"]] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        _check_bones("per_bone", self.per_bone)
+
+    def method_of(self, bone: str) -> str:
+        """The smoothing method of ``bone`` (its override, else ``method``)."""
+        return self.per_bone.get(bone, self.method)
+
+
+def _check_bones(key: str, table: dict[str, object]) -> None:
+    unknown = [b for b in table if b not in BONES]
+    if unknown:
+        raise ValueError(f"{key}: unknown bone(s) {unknown}; bones are {list(BONES)}")

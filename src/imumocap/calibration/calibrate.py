@@ -1,0 +1,443 @@
+"""Heading calibration and the per-frame chain from a sensor reading to a bone rotation (Eq. 2-8).
+
+The model, in our world frame (X right, Y toward the screen, Z up)
+-------------------------------------------------------------------
+A sensor strapped on a bone reports, in its own reference frame (its start-up frame: Z up,
+heading arbitrary)::
+
+    q_ref_sensor = q_ref_world * q_world_bone_abs * q_bone_sensor
+
+with ``q_ref_world`` an unknown rotation about +Z (the reference frame's heading, which also
+absorbs a player standing a little off square: ``q_world_bone_abs = about_z(phi) * q_bone``) and
+``q_bone_sensor`` the unknown mounting. Write ``g = q_ref_world * about_z(phi)``.
+
+Between the attention pose (``q_A``) and the modified T-pose (``q_T``) the mounting cancels::
+
+    d = q_T q_A* = g q_bone_T g*
+
+Eq. 5 rotates the down vector ``v0 = (0, 0, -1)`` by it, ``v1 = d v0 d*``, and Eq. 6 takes the
+right-handed cross product ``v3 = v1 x v0``, which is horizontal because ``v0`` is vertical. As
+``g`` is a rotation about the vertical, ``v3_measured = g v3_ideal``, where ``v3_ideal`` comes the
+same way from the bone's intended T-pose rotation (config ``tpose_rotvec_deg``). Eq. 7 in our
+frame: ``alpha = atan2(v3y, v3x)`` for both, and the heading correction is::
+
+    psi = alpha_ideal - alpha_measured,    h = about_z(psi) = g*      (so h g = identity)
+
+The paper's "add pi for the left side" falls out: the default T-pose turns left limbs about +Y and
+right limbs about -Y, so their ideal directions differ by pi. Deriving the ideal from the pose
+definition gives every bone its sign (and works for any configured pose).
+
+Eq. 8 conjugates every reading by ``h``: ``q_cal = h q h*`` (the paper's component formula with
+its ``gamma`` equal to our ``psi``, Eq. 1 aside). Eq. 2-3 remove the final attention reading
+``q0``: ``q1 = q_cal(t) q_cal(0)* = h q(t) q0* h*`` which equals ``q_bone`` in the player's own
+facing frame. Eq. 4 appends the imported model's bone offset: ``q_world_bone = q1 q_import``
+(identity for built-in meshes; the paper writes ``q_t`` for this offset, a typo).
+
+The pelvis hardly turns between attention and T-pose (paper IV.D), so by default it takes the
+torso's ``h``: right when both sensors share a reference heading (magnetometer, or started aligned),
+wrong for independent magnetometer-free sensors. The optional bow (``use_bow``) tilts pelvis and
+torso forward about -X; the same Eq. 5-7 on ``q_bow q_A*`` give the pelvis its own ``psi``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from imumocap.bones import BONE_INDEX, BONES, N_BONES
+from imumocap.calibration.params import CalibrationParams
+from imumocap.calibration.remap import left_matrix, remap_matrix, right_matrix
+from imumocap.errors import CalibrationError, ConfigError, QuaternionError
+from imumocap.geometry import quat
+
+Array = NDArray[np.float64]
+HeadingSource = Literal["tpose", "bow", "torso", "none"]
+PoseName = Literal["tpose", "bow"]
+
+#: Eq. 5: the down vector every limb has in attention.
+V0_DOWN: Array = np.array([0.0, 0.0, -1.0])
+Z_UP: Array = np.array([0.0, 0.0, 1.0])
+_TORSO = BONE_INDEX["torso"]
+POSE_TEXT: dict[str, str] = {"tpose": "modified T-pose", "bow": "bow"}
+
+
+def _wrap(angle_rad: ArrayLike) -> Array:
+    """Wrap angles into (-pi, pi]."""
+    a = np.asarray(angle_rad, dtype=np.float64)
+    return np.pi - np.mod(np.pi - a, 2.0 * np.pi)
+
+
+def _readings(q: ArrayLike, name: str) -> Array:
+    """Validate a (10, 4) array of unit quaternions in BONES order (renormalised copy)."""
+    arr = np.asarray(q, dtype=np.float64)
+    if arr.shape != (N_BONES, 4):
+        raise QuaternionError(
+            f"{name} must have shape ({N_BONES}, 4) in BONES order, got {arr.shape}"
+        )
+    return quat.check_unit(arr, name)
+
+
+def swing_heading(q_delta: ArrayLike) -> tuple[Array, Array]:
+    """Horizontal direction and size of the swing of the down vector (Eq. 5-7, our frame).
+
+    Parameters
+    ----------
+    q_delta : ndarray (..., 4), unit quaternion (w, x, y, z)
+        A rotation between two poses, in one fixed frame (``q_T q_A*``).
+
+    Returns
+    -------
+    alpha_rad : ndarray (...)
+        ``atan2(v3y, v3x)`` of ``v3 = v1 x v0`` (Eq. 6-7), ``v1 = d v0 d*`` (Eq. 5).
+    tilt_rad : ndarray (...)
+        Angle between ``v1`` and ``v0`` in [0, pi]: how far the bone swung. ``alpha`` means
+        nothing when this is near zero.
+    """
+    v1 = quat.rotate(q_delta, V0_DOWN)  # Eq. 5
+    v3 = np.cross(v1, V0_DOWN)  # Eq. 6, right-handed; horizontal since v0 is vertical
+    # Eq. 7 in our frame: the paper's atan(v3x / v3z) in Unity axes loses the quadrant; atan2
+    # keeps it, so no per-side special case is needed.
+    alpha = np.arctan2(v3[..., 1], v3[..., 0])
+    tilt = np.arctan2(np.linalg.norm(v3, axis=-1), v1 @ V0_DOWN)
+    return alpha, tilt
+
+
+def ideal_rotations(params: CalibrationParams, pose: PoseName) -> Array:
+    """Each bone's intended rotation (10, 4) from attention into ``pose`` (world frame).
+
+    Bones not listed in the pose's mapping stay as in attention (identity).
+    """
+    table = params.tpose_rotvec_deg if pose == "tpose" else params.bow_rotvec_deg
+    rotvec = np.zeros((N_BONES, 3))
+    for bone, value in table.items():
+        rotvec[BONE_INDEX[bone]] = np.radians(np.asarray(value, dtype=np.float64))
+    return quat.from_rotvec(rotvec)
+
+
+def ideal_headings(params: CalibrationParams, pose: PoseName) -> tuple[Array, Array]:
+    """``(alpha_ideal_rad, tilt_ideal_rad)``, each (10,), of ``pose`` by the same Eq. 5-7."""
+    return swing_heading(ideal_rotations(params, pose))
+
+
+def heading_sources(params: CalibrationParams) -> tuple[HeadingSource, ...]:
+    """Where each bone's heading correction comes from, by the pose definitions.
+
+    ``"tpose"`` if its intended T-pose swing is at least ``min_rotation_deg``; else ``"bow"`` if
+    ``use_bow`` and its bow swing is; else ``"torso"`` (it takes the torso's correction, paper
+    IV.D: the pelvis by default).
+
+    Raises
+    ------
+    ConfigError
+        if the torso itself has neither pose to calibrate from.
+    """
+    min_rad = np.radians(params.min_rotation_deg)
+    _, tilt_t = ideal_headings(params, "tpose")
+    _, tilt_b = ideal_headings(params, "bow")
+    out: list[HeadingSource] = []
+    for i in range(N_BONES):
+        if tilt_t[i] >= min_rad:
+            out.append("tpose")
+        elif params.use_bow and tilt_b[i] >= min_rad:
+            out.append("bow")
+        else:
+            out.append("torso")
+    if out[_TORSO] == "torso":
+        raise ConfigError(
+            "calibration.tpose_rotvec_deg: the torso must swing at least "
+            f"{params.min_rotation_deg:g} deg in the modified T-pose (or in the bow with use_bow); "
+            "bones that do not turn take the torso's heading"
+        )
+    return tuple(out)
+
+
+@dataclass(frozen=True)
+class CalibrationReport:
+    """Per-bone result of the pose checks, without raising (for the wizard's HUD).
+
+    ``turned_tpose_rad`` / ``turned_bow_rad`` (10,) are each bone's swing between attention and the
+    pose (``None`` if the bow was not sampled); ``weak`` lists ``(bone, pose, turned_deg)`` for
+    every bone that had to turn in a pose (its heading source) but turned less than
+    ``min_rotation_deg``.
+    """
+
+    turned_tpose_rad: Array
+    turned_bow_rad: Array | None
+    heading_source: tuple[HeadingSource, ...]
+    weak: tuple[tuple[str, PoseName, float], ...]
+    min_rotation_deg: float
+
+    @property
+    def ok(self) -> bool:
+        return not self.weak
+
+    def weak_bones(self, pose: PoseName | None = None) -> tuple[str, ...]:
+        return tuple(b for b, p, _ in self.weak if pose is None or p == pose)
+
+    def message(self) -> str | None:
+        """One line naming every weak bone and its angle, or ``None`` when all is well."""
+        if not self.weak:
+            return None
+        parts = []
+        for pose in ("tpose", "bow"):
+            items = [f"{b} ({deg:.1f} deg)" for b, p, deg in self.weak if p == pose]
+            if items:
+                parts.append(
+                    f"did not rotate between attention and {POSE_TEXT[pose]}: " + ", ".join(items)
+                )
+        return (
+            "; ".join(parts)
+            + f" (need at least {self.min_rotation_deg:g} deg: check the straps and hold the pose)"
+        )
+
+
+def calibration_report(
+    q_attention: ArrayLike,
+    q_tpose: ArrayLike,
+    params: CalibrationParams,
+    q_bow: ArrayLike | None = None,
+) -> CalibrationReport:
+    """Check which bones turned enough between the poses; never raises for weak bones.
+
+    Parameters as in :func:`calibrate`. Bow-calibrated bones are only checked when ``q_bow`` is
+    given. Invalid quaternions still raise :class:`~imumocap.errors.QuaternionError`.
+    """
+    q_a = _readings(q_attention, "q_attention")
+    q_t = _readings(q_tpose, "q_tpose")
+    sources = heading_sources(params)
+    _, tilt_t = swing_heading(quat.multiply(q_t, quat.conjugate(q_a)))
+    tilt_b = None
+    if q_bow is not None:
+        q_b = _readings(q_bow, "q_bow")
+        _, tilt_b = swing_heading(quat.multiply(q_b, quat.conjugate(q_a)))
+    min_rad = np.radians(params.min_rotation_deg)
+    weak: list[tuple[str, PoseName, float]] = []
+    for i, bone in enumerate(BONES):
+        if sources[i] == "tpose" and tilt_t[i] < min_rad:
+            weak.append((bone, "tpose", float(np.degrees(tilt_t[i]))))
+        elif sources[i] == "bow" and tilt_b is not None and tilt_b[i] < min_rad:
+            weak.append((bone, "bow", float(np.degrees(tilt_b[i]))))
+    return CalibrationReport(tilt_t, tilt_b, sources, tuple(weak), params.min_rotation_deg)
+
+
+def _readonly(a: ArrayLike, shape: tuple[int, ...], name: str) -> Array:
+    arr = np.array(a, dtype=np.float64, copy=True)
+    if arr.shape != shape:
+        raise CalibrationError(f"Calibration.{name} must have shape {shape}, got {arr.shape}")
+    arr.setflags(write=False)
+    return arr
+
+
+@dataclass(frozen=True, eq=False)
+class Calibration:
+    """Everything needed to turn remapped sensor readings into bone rotations (Eq. 2-4, 8).
+
+    All arrays are over :data:`~imumocap.bones.BONES` and read-only.
+
+    Attributes
+    ----------
+    q_world_ref : ndarray (10, 4), unit (w, x, y, z)
+        Heading corrections ``h = about_z(psi)`` (Eq. 7-8); left and right multiplied.
+        Set by :func:`calibrate`, updated by :func:`recalibrate_heading`.
+    q_ref_sensor_attention : ndarray (10, 4), unit (w, x, y, z)
+        ``q0``: the readings at the final attention pose (Eq. 2-3), right multiplied (conjugate).
+    q_import : ndarray (10, 4), unit (w, x, y, z)
+        Imported model's bone offsets (Eq. 4), right multiplied; identity for built-in meshes.
+    drift_angle_rad : ndarray (10,)
+        ``psi`` of each bone, in (-pi, pi].
+    turned_rad : ndarray (10,)
+        How far each bone swung in the pose its heading came from (T-pose or bow; the T-pose for
+        bones that take the torso's heading).
+    heading_source : tuple of str
+        ``"tpose"``, ``"bow"``, ``"torso"`` (copied from the torso), or ``"none"`` (identity).
+    """
+
+    q_world_ref: Array
+    q_ref_sensor_attention: Array
+    q_import: Array
+    drift_angle_rad: Array
+    turned_rad: Array
+    heading_source: tuple[HeadingSource, ...]
+    _m: Array = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        for name in ("q_world_ref", "q_ref_sensor_attention", "q_import"):
+            arr = quat.check_unit(
+                _readonly(getattr(self, name), (N_BONES, 4), name), f"Calibration.{name}"
+            )
+            arr.setflags(write=False)
+            object.__setattr__(self, name, arr)
+        for name in ("drift_angle_rad", "turned_rad"):
+            object.__setattr__(self, name, _readonly(getattr(self, name), (N_BONES,), name))
+        src = tuple(self.heading_source)
+        if len(src) != N_BONES or any(s not in ("tpose", "bow", "torso", "none") for s in src):
+            raise CalibrationError(
+                f"Calibration.heading_source must be 10 known sources, got {src}"
+            )
+        object.__setattr__(self, "heading_source", src)
+        h = self.q_world_ref
+        # q_world_bone = h q(t) q0* h* q_import (Eq. 8, 3, 4) = L(h) R(q0* h* q_import) q(t)
+        tail = quat.multiply(
+            quat.multiply(quat.conjugate(self.q_ref_sensor_attention), quat.conjugate(h)),
+            self.q_import,
+        )
+        m = left_matrix(h) @ right_matrix(tail)
+        m.setflags(write=False)
+        object.__setattr__(self, "_m", m)
+
+    @classmethod
+    def identity(cls) -> Calibration:
+        """No correction and ``q0`` = identity: raw readings pass through unchanged."""
+        ident = np.tile(quat.IDENTITY, (N_BONES, 1))
+        zeros = np.zeros(N_BONES)
+        return cls(ident, ident, ident, zeros, zeros, ("none",) * N_BONES)
+
+    def apply(self, q_ref_sensor: ArrayLike) -> Array:
+        """Bone rotations from remapped readings: ``h q q0* h* q_import`` (Eq. 8, 2-3, 4).
+
+        Parameters
+        ----------
+        q_ref_sensor : ndarray (10, 4) or (T, 10, 4), unit (w, x, y, z)
+            Readings in BONES order (live frame or a whole recording). Not validated: this is the
+            per-frame inner loop, the sensor parsers sanitise.
+
+        Returns
+        -------
+        q_world_bone : ndarray of the same shape: rotation away from attention, world frame.
+        """
+        q = np.asarray(q_ref_sensor, dtype=np.float64)
+        return np.matmul(self._m, q[..., None])[..., 0]
+
+    def chain_matrices(self, q_M: ArrayLike | None = None) -> Array:
+        """The per-bone 4x4 matrices (10, 4, 4) of :meth:`apply`, optionally with a device remap.
+
+        With ``q_M`` (10, 4) from :func:`~imumocap.calibration.remap.axis_remap_quat`,
+        ``chain_matrices(q_M) @ q_device[..., None]`` is remap plus calibration in one product.
+        """
+        if q_M is None:
+            return self._m
+        return self._m @ remap_matrix(q_M)
+
+    def with_import(self, q_import: ArrayLike) -> Calibration:
+        """The same calibration with other imported-model bone offsets (Eq. 4)."""
+        return dataclasses.replace(self, q_import=np.asarray(q_import, dtype=np.float64))
+
+    def as_mapping(self) -> dict[str, Any]:
+        """Plain data (lists) for recordings and files; inverse of :meth:`from_mapping`."""
+        return {
+            "q_world_ref": self.q_world_ref.tolist(),
+            "q_ref_sensor_attention": self.q_ref_sensor_attention.tolist(),
+            "q_import": self.q_import.tolist(),
+            "drift_angle_rad": self.drift_angle_rad.tolist(),
+            "turned_rad": self.turned_rad.tolist(),
+            "heading_source": list(self.heading_source),
+        }
+
+    @classmethod
+    def from_mapping(cls, data: Mapping[str, Any]) -> Calibration:
+        """Rebuild from :meth:`as_mapping` data; raises CalibrationError on bad data."""
+        try:
+            return cls(
+                np.asarray(data["q_world_ref"], dtype=np.float64),
+                np.asarray(data["q_ref_sensor_attention"], dtype=np.float64),
+                np.asarray(data["q_import"], dtype=np.float64),
+                np.asarray(data["drift_angle_rad"], dtype=np.float64),
+                np.asarray(data["turned_rad"], dtype=np.float64),
+                tuple(data["heading_source"]),
+            )
+        except (KeyError, TypeError, ValueError) as e:
+            raise CalibrationError(f"not a calibration: {e}") from e
+
+
+def calibrate(
+    q_attention: ArrayLike,
+    q_tpose: ArrayLike,
+    q_attention_final: ArrayLike,
+    params: CalibrationParams,
+    q_bow: ArrayLike | None = None,
+    q_import: ArrayLike | None = None,
+) -> Calibration:
+    """Compute the heading corrections (Eq. 5-7) and the initial offsets (Eq. 2-3).
+
+    Parameters
+    ----------
+    q_attention, q_tpose, q_attention_final : ndarray (10, 4), unit (w, x, y, z)
+        Remapped readings ``q_ref_sensor`` in BONES order at the first attention pose, the
+        modified T-pose and the final attention pose (``q0``).
+    params : CalibrationParams
+        Pose definitions, ``use_bow`` and ``min_rotation_deg``.
+    q_bow : ndarray (10, 4), optional
+        Readings in the bow; required when ``params.use_bow``.
+    q_import : ndarray (10, 4), optional
+        Imported model's bone offsets (Eq. 4); identity by default.
+
+    Raises
+    ------
+    CalibrationError
+        naming every bone that turned less than ``min_rotation_deg`` in its pose, or when
+        ``use_bow`` is set but no bow was sampled.
+    QuaternionError
+        for NaN, zero, wrong-shaped or far-from-unit input.
+    """
+    if params.use_bow and q_bow is None:
+        raise CalibrationError("use_bow is set but no bow pose was sampled")
+    report = calibration_report(q_attention, q_tpose, params, q_bow if params.use_bow else None)
+    if not report.ok:
+        raise CalibrationError(str(report.message()))
+    q_a = _readings(q_attention, "q_attention")
+    q0 = _readings(q_attention_final, "q_attention_final")
+    sources = report.heading_source
+
+    alpha_t, _ = swing_heading(quat.multiply(_readings(q_tpose, "q_tpose"), quat.conjugate(q_a)))
+    ideal_t, _ = ideal_headings(params, "tpose")
+    psi = _wrap(ideal_t - alpha_t)  # Eq. 7: psi = alpha_ideal - alpha_measured
+    turned = np.array(report.turned_tpose_rad, copy=True)
+    if params.use_bow:
+        assert q_bow is not None and report.turned_bow_rad is not None
+        alpha_b, _ = swing_heading(quat.multiply(_readings(q_bow, "q_bow"), quat.conjugate(q_a)))
+        ideal_b, _ = ideal_headings(params, "bow")
+        psi_b = _wrap(ideal_b - alpha_b)
+        is_bow = np.array([s == "bow" for s in sources])
+        psi = np.where(is_bow, psi_b, psi)
+        turned = np.where(is_bow, report.turned_bow_rad, turned)
+    # Paper IV.D: bones that do not turn (the pelvis) take the torso's correction.
+    psi = np.where(np.array([s == "torso" for s in sources]), psi[_TORSO], psi)
+
+    h = quat.about_z(psi)  # Eq. 8: q_cal = h q h*
+    imp = np.tile(quat.IDENTITY, (N_BONES, 1)) if q_import is None else q_import
+    return Calibration(h, q0, np.asarray(imp, dtype=np.float64), psi, turned, sources)
+
+
+def heading_drift(cal: Calibration, q_attention: ArrayLike) -> Array:
+    """Per-bone heading drift (10,) radians since ``cal``'s final attention pose.
+
+    The yaw (twist about +Z) of ``q_attention q0*``, taken in each sensor's reference frame: a
+    reference frame that drifted by ``delta`` about the vertical reports ``about_z(delta) q``.
+    """
+    q = _readings(q_attention, "q_attention")
+    rel = quat.multiply(q, quat.conjugate(cal.q_ref_sensor_attention))
+    yaw = quat.twist_about(rel, Z_UP)
+    return _wrap(2.0 * np.arctan2(yaw[..., 3], yaw[..., 0]))
+
+
+def recalibrate_heading(cal: Calibration, q_attention: ArrayLike) -> Calibration:
+    """Heading-only recalibration from one attention pose (no T-pose needed).
+
+    With ``delta`` from :func:`heading_drift`, the drifted readings are ``D q`` with
+    ``D = about_z(delta)``; the new correction ``h' = h D*`` and ``q0' = q_attention`` make
+    ``h' (D q) (D q0)* h'* = h q q0* h*`` again. Sign checked by
+    ``test_recalibrate_heading_restores_forward_walking``.
+    """
+    delta = heading_drift(cal, q_attention)
+    h_new = quat.multiply(cal.q_world_ref, quat.about_z(-delta))
+    return dataclasses.replace(
+        cal,
+        q_world_ref=h_new,
+        q_ref_sensor_attention=_readings(q_attention, "q_attention"),
+        drift_angle_rad=_wrap(cal.drift_angle_rad - delta),
+    )

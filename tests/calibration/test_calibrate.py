@@ -1,0 +1,352 @@
+"""Heading calibration (Eq. 5-8), the initial offset (Eq. 2-4) and heading-only recalibration."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+from synthetic_player import IDENT, Player, make_player, pose_truth, random_test_poses
+
+from imumocap import config
+from imumocap.bones import BONE_INDEX, BONES, N_BONES
+from imumocap.calibration.calibrate import (
+    Calibration,
+    calibrate,
+    calibration_report,
+    heading_drift,
+    heading_sources,
+    ideal_headings,
+    recalibrate_heading,
+    swing_heading,
+)
+from imumocap.calibration.params import CalibrationParams
+from imumocap.calibration.remap import unity_from_world_quat
+from imumocap.errors import CalibrationError, ConfigError, QuaternionError
+from imumocap.geometry import quat
+
+SEED = 20261212
+TOL_RAD = np.radians(0.5)
+PAIRS = [("upper_arm_l", "upper_arm_r"), ("forearm_l", "forearm_r"), ("thigh_l", "thigh_r"),
+         ("shin_l", "shin_r")]  # fmt: skip
+
+
+def deg(x):
+    return np.radians(x)
+
+
+def run_calibration(player: Player, params: CalibrationParams) -> Calibration:
+    q_bow = player.reading(pose_truth(params, "bow")) if params.use_bow else None
+    return calibrate(
+        player.reading(pose_truth(params, "attention")),
+        player.reading(pose_truth(params, "tpose")),
+        player.reading(pose_truth(params, "attention_final")),
+        params,
+        q_bow=q_bow,
+    )
+
+
+def tracking_error(player: Player, cal: Calibration, rng, n=20) -> np.ndarray:
+    """Angle (n, 10) between recovered and true bone rotations for random test poses."""
+    q_true = random_test_poses(rng, n)
+    return quat.angle_between(cal.apply(player.reading(q_true)), q_true)
+
+
+# --- Eq. 5-7 ------------------------------------------------------------------------------
+
+
+def test_eq5_7_hand_computed_ideal_directions():
+    # right arm about -Y by 90 deg: v1 = (1, 0, 0), v3 = v1 x v0 = (0, 1, 0), alpha = 90 deg
+    alpha, tilt = swing_heading(quat.from_rotvec([0.0, -np.pi / 2, 0.0]))
+    assert alpha == pytest.approx(np.pi / 2, abs=1e-12)
+    assert tilt == pytest.approx(np.pi / 2, abs=1e-12)
+    # left arm about +Y: v1 = (-1, 0, 0), v3 = (0, -1, 0), alpha = -90 deg
+    alpha, _ = swing_heading(quat.from_rotvec([0.0, np.pi / 2, 0.0]))
+    assert alpha == pytest.approx(-np.pi / 2, abs=1e-12)
+    # bow, about -X by 30 deg: v1 = (0, -1/2, -sqrt(3)/2), v3 = (1/2, 0, 0), alpha = 0
+    alpha, tilt = swing_heading(quat.from_rotvec([-deg(30.0), 0.0, 0.0]))
+    assert alpha == pytest.approx(0.0, abs=1e-12)
+    assert tilt == pytest.approx(deg(30.0), abs=1e-12)
+
+
+def test_eq5_7_hand_computed_measured_heading():
+    # A right-arm sensor whose reference frame is turned 30 deg: d = about_z(30) R about_z(-30),
+    # v1 = (cos 30, sin 30, 0), v3 = (-1/2, sqrt(3)/2, 0), alpha = 120 deg, psi = 90 - 120 = -30.
+    g = quat.about_z(deg(30.0))
+    d = quat.multiply(quat.multiply(g, quat.from_rotvec([0.0, -np.pi / 2, 0.0])), quat.conjugate(g))
+    v1 = quat.rotate(d, [0.0, 0.0, -1.0])
+    np.testing.assert_allclose(v1, [np.cos(deg(30)), np.sin(deg(30)), 0.0], atol=1e-12)
+    alpha, _ = swing_heading(d)
+    assert alpha == pytest.approx(deg(120.0), abs=1e-12)
+    params = CalibrationParams()
+    q_a = IDENT.copy()
+    q_t = IDENT.copy()
+    q_t[BONE_INDEX["upper_arm_r"]] = d
+    for b in BONES:  # the other bones turn exactly as intended (no heading error)
+        if b != "upper_arm_r":
+            q_t[BONE_INDEX[b]] = pose_truth(params, "tpose")[BONE_INDEX[b]]
+    cal = calibrate(q_a, q_t, q_a, params)
+    i = BONE_INDEX["upper_arm_r"]
+    assert cal.drift_angle_rad[i] == pytest.approx(deg(-30.0), abs=1e-12)
+    quat.assert_quat_close(cal.q_world_ref[i], quat.conjugate(g), atol_rad=1e-12)  # h g = 1
+    others = [j for j in range(N_BONES) if j != i]
+    np.testing.assert_allclose(cal.drift_angle_rad[others], 0.0, atol=1e-12)
+
+
+def test_left_side_ideal_direction_differs_by_pi_from_the_right():
+    # The paper's "+pi for the left side" is what the default pose definition gives.
+    alpha, _ = ideal_headings(CalibrationParams(), "tpose")
+    for left, right in PAIRS:
+        diff = np.mod(alpha[BONE_INDEX[left]] - alpha[BONE_INDEX[right]], 2 * np.pi)
+        assert diff == pytest.approx(np.pi, abs=1e-12), (left, right)
+    # and the torso (leaning left, about -Y) goes with the right side, as in the paper
+    assert alpha[BONE_INDEX["torso"]] == pytest.approx(alpha[BONE_INDEX["upper_arm_r"]], abs=1e-12)
+
+
+def test_heading_recovered_over_the_full_circle():
+    # atan would fold headings beyond +-90 deg; atan2 recovers every quadrant.
+    params = CalibrationParams()
+    headings = deg(np.array([0.0, 179.0, -179.0, 91.0, -91.0, 135.0, -135.0, 270.0, 45.0, 359.0]))
+    headings[BONE_INDEX["pelvis"]] = headings[BONE_INDEX["torso"]]
+    player = Player(quat.about_z(headings), IDENT.copy(), 0.0)
+    cal = run_calibration(player, params)
+    expected = np.pi - np.mod(np.pi + headings, 2 * np.pi)  # -heading wrapped
+    np.testing.assert_allclose(
+        np.mod(cal.drift_angle_rad - expected + np.pi, 2 * np.pi) - np.pi, 0.0, atol=1e-9
+    )
+
+
+# --- Eq. 8 and Eq. 2-4 --------------------------------------------------------------------
+
+
+def paper_eq8(q: np.ndarray, gamma: float) -> np.ndarray:
+    """The paper's Eq. 8 component by component (Unity axes)."""
+    w, x, y, z = q
+    c, s = np.cos(-gamma), np.sin(-gamma)
+    return np.array([w, -(x * c + y * s), -z, -(-x * s + y * c)])
+
+
+def test_eq8_component_formula_is_conjugation_by_h():
+    rng = np.random.default_rng(SEED)
+    for q, gamma in zip(quat.random(rng, (50,)), rng.uniform(-np.pi, np.pi, 50), strict=True):
+        h = quat.about_z(gamma)
+        ours = quat.multiply(quat.multiply(h, q), quat.conjugate(h))
+        # the paper's gamma is our psi (h = about_z(+gamma)); Eq. 1 is only the Unity output
+        np.testing.assert_allclose(paper_eq8(q, gamma), unity_from_world_quat(ours), atol=1e-12)
+        # the other sign is not it
+        wrong = quat.multiply(quat.multiply(quat.conjugate(h), q), h)
+        if abs(np.sin(gamma)) > 0.1 and np.linalg.norm(q[1:3]) > 0.1:
+            assert np.max(np.abs(paper_eq8(q, gamma) - unity_from_world_quat(wrong))) > 1e-3
+
+
+def test_apply_is_eq8_eq3_eq4_chain_for_frames_and_batches():
+    rng = np.random.default_rng(SEED)
+    h = quat.about_z(rng.uniform(-np.pi, np.pi, N_BONES))
+    q0, q_imp = quat.random(rng, (N_BONES,)), quat.random(rng, (N_BONES,))
+    cal = Calibration(h, q0, q_imp, np.zeros(N_BONES), np.zeros(N_BONES), ("tpose",) * N_BONES)
+    q_t = quat.random(rng, (7, N_BONES))
+    hc = quat.conjugate(h)
+    q_cal_t = quat.multiply(quat.multiply(h, q_t), hc)  # Eq. 8
+    q_cal_0 = quat.multiply(quat.multiply(h, q0), hc)
+    q1 = quat.multiply(q_cal_t, quat.conjugate(q_cal_0))  # Eq. 3
+    expected = quat.multiply(q1, q_imp)  # Eq. 4
+    np.testing.assert_allclose(cal.apply(q_t), expected, atol=1e-12)  # batch (T, 10, 4)
+    for k in range(7):
+        np.testing.assert_allclose(cal.apply(q_t[k]), expected[k], atol=1e-12)  # live (10, 4)
+    # Eq. 2: q_t = q1 q0 (in the calibrated frame)
+    np.testing.assert_allclose(quat.multiply(q1, q_cal_0), q_cal_t, atol=1e-12)
+
+
+def test_identity_calibration_passes_raw_readings_through():
+    rng = np.random.default_rng(SEED)
+    q = quat.random(rng, (3, N_BONES))
+    np.testing.assert_allclose(Calibration.identity().apply(q), q, atol=1e-15)
+
+
+def test_import_offset_is_right_multiplied():
+    rng = np.random.default_rng(SEED)
+    player = make_player(rng)
+    cal = run_calibration(player, CalibrationParams())
+    q_imp = np.tile(quat.from_rotvec([np.pi / 2, 0.0, 0.0]), (N_BONES, 1))  # the paper's 90 deg
+    q_true = random_test_poses(rng, 5)
+    out = cal.with_import(q_imp).apply(player.reading(q_true))
+    # flattened: quat.assert_quat_close indexes a flat argmax into the first axis
+    quat.assert_quat_close(
+        out.reshape(-1, 4), quat.multiply(q_true, q_imp).reshape(-1, 4), atol_rad=1e-9
+    )
+
+
+def test_calibration_is_immutable_and_round_trips():
+    rng = np.random.default_rng(SEED)
+    cal = run_calibration(make_player(rng), CalibrationParams())
+    with pytest.raises(ValueError, match="read-only"):
+        cal.q_world_ref[0, 0] = 2.0
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        cal.turned_rad = np.zeros(N_BONES)  # type: ignore[misc]
+    back = Calibration.from_mapping(cal.as_mapping())
+    q = quat.random(rng, (N_BONES,))
+    np.testing.assert_allclose(back.apply(q), cal.apply(q), atol=1e-15)
+    assert back.heading_source == cal.heading_source
+    with pytest.raises(CalibrationError, match="not a calibration"):
+        Calibration.from_mapping({"q_world_ref": []})
+
+
+# --- the key end-to-end property ------------------------------------------------------------
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_random_headings_mountings_and_stance_are_recovered(seed):
+    rng = np.random.default_rng(SEED + seed)
+    player = make_player(rng)
+    cal = run_calibration(player, CalibrationParams())
+    err = tracking_error(player, cal, rng)
+    assert err.max() < TOL_RAD, np.degrees(err.max(axis=0))
+
+
+def test_without_heading_correction_tracking_fails():
+    rng = np.random.default_rng(SEED)
+    player = make_player(rng)
+    cal = run_calibration(player, CalibrationParams())
+    uncorrected = dataclasses.replace(cal, q_world_ref=IDENT.copy())
+    err = tracking_error(player, uncorrected, rng)
+    # headings are random over the whole circle: most bones are tens of degrees off
+    assert np.median(err.max(axis=0)) > np.radians(20.0), np.degrees(err.max(axis=0))
+
+
+def test_bow_calibrates_an_independent_pelvis():
+    rng = np.random.default_rng(SEED)
+    player = make_player(rng, pelvis_shares_torso=False)
+    params = CalibrationParams(use_bow=True)
+    cal = run_calibration(player, params)
+    assert cal.heading_source[BONE_INDEX["pelvis"]] == "bow"
+    err = tracking_error(player, cal, rng)
+    assert err.max() < TOL_RAD, np.degrees(err.max(axis=0))
+
+
+def test_without_bow_an_independent_pelvis_fails_and_the_rest_is_fine():
+    rng = np.random.default_rng(SEED)
+    player = make_player(rng, pelvis_shares_torso=False)
+    cal = run_calibration(player, CalibrationParams())
+    assert cal.heading_source[BONE_INDEX["pelvis"]] == "torso"
+    err = tracking_error(player, cal, rng)
+    p = BONE_INDEX["pelvis"]
+    assert err[:, p].max() > np.radians(20.0)
+    assert np.delete(err, p, axis=1).max() < TOL_RAD
+
+
+# --- weak bones, bad input, sources ---------------------------------------------------------
+
+
+def weak_tpose(params, player, bones_to_freeze):
+    q_t = pose_truth(params, "tpose")
+    for b in bones_to_freeze:
+        q_t[BONE_INDEX[b]] = quat.from_rotvec([0.0, deg(2.1), 0.0])  # barely moved
+    return player.reading(q_t)
+
+
+def test_bones_that_did_not_rotate_are_named():
+    rng = np.random.default_rng(SEED)
+    params = CalibrationParams()
+    player = make_player(rng)
+    q_a = player.reading(IDENT)
+    q_t = weak_tpose(params, player, ["forearm_r", "shin_l"])
+    with pytest.raises(CalibrationError) as info:
+        calibrate(q_a, q_t, q_a, params)
+    msg = str(info.value)
+    assert "did not rotate between attention and modified T-pose" in msg
+    assert "forearm_r (2.1 deg)" in msg and "shin_l (2.1 deg)" in msg
+    assert "upper_arm_r" not in msg and "pelvis" not in msg
+    report = calibration_report(q_a, q_t, params)  # the non-raising path
+    assert not report.ok
+    assert report.weak_bones() == ("forearm_r", "shin_l")
+    assert report.weak_bones("tpose") == ("forearm_r", "shin_l")
+    assert report.turned_tpose_rad[BONE_INDEX["forearm_r"]] == pytest.approx(deg(2.1), abs=1e-9)
+    good = calibration_report(q_a, player.reading(pose_truth(params, "tpose")), params)
+    assert good.ok and good.message() is None
+
+
+def test_weak_bow_names_the_pelvis():
+    rng = np.random.default_rng(SEED)
+    params = CalibrationParams(use_bow=True)
+    player = make_player(rng, pelvis_shares_torso=False)
+    q_a = player.reading(IDENT)
+    q_t = player.reading(pose_truth(params, "tpose"))
+    with pytest.raises(CalibrationError, match=r"between attention and bow: pelvis \(0.0 deg\)"):
+        calibrate(q_a, q_t, q_a, params, q_bow=q_a)
+    with pytest.raises(CalibrationError, match="no bow pose was sampled"):
+        calibrate(q_a, q_t, q_a, params)
+
+
+@pytest.mark.parametrize(
+    "bad",
+    [np.nan, 0.0, 2.0],
+    ids=["nan", "zero", "norm2"],
+)
+def test_invalid_quaternions_are_rejected(bad):
+    params = CalibrationParams()
+    q_a = IDENT.copy()
+    q_t = pose_truth(params, "tpose")
+    q_t[3] = q_t[3] * bad if bad != 0.0 else 0.0
+    with pytest.raises(QuaternionError, match="q_tpose"):
+        calibrate(q_a, q_t, q_a, params)
+
+
+def test_wrong_shape_is_rejected():
+    with pytest.raises(QuaternionError, match=r"shape \(10, 4\)"):
+        calibrate(IDENT[:9], IDENT, IDENT, CalibrationParams())
+
+
+def test_heading_sources_follow_the_pose_definitions():
+    assert heading_sources(CalibrationParams())[0] == "torso"
+    assert heading_sources(CalibrationParams(use_bow=True))[0] == "bow"
+    assert set(heading_sources(CalibrationParams())[1:]) == {"tpose"}
+    tpose = dict(CalibrationParams().tpose_rotvec_deg, torso=(0.0, 0.0, 0.0))
+    with pytest.raises(ConfigError, match="torso must swing"):
+        heading_sources(CalibrationParams(tpose_rotvec_deg=tpose))
+
+
+def test_params_reject_unknown_and_missing_bones():
+    with pytest.raises(ConfigError, match=r"unknown bone\(s\) \['elbow'\]"):
+        config.from_mapping(CalibrationParams, {"bow_rotvec_deg": {"elbow": [0, 0, 0]}})
+    with pytest.raises(ConfigError, match=r"no rotation for bone\(s\)"):
+        config.from_mapping(CalibrationParams, {"tpose_rotvec_deg": {"torso": [0, -15, 0]}})
+
+
+# --- heading-only recalibration ---------------------------------------------------------------
+
+
+def forward_step(thigh_deg: float = 30.0) -> np.ndarray:
+    """Right thigh swung forward (foot toward the screen, +Y): rotation about +X."""
+    q = IDENT.copy()
+    q[BONE_INDEX["thigh_r"]] = quat.from_rotvec([deg(thigh_deg), 0.0, 0.0])
+    return q
+
+
+def thigh_direction(q_world_bone: np.ndarray) -> np.ndarray:
+    return quat.rotate(q_world_bone[BONE_INDEX["thigh_r"]], [0.0, 0.0, -1.0])
+
+
+def test_recalibrate_heading_restores_forward_walking():
+    rng = np.random.default_rng(SEED)
+    player = make_player(rng)
+    cal = run_calibration(player, CalibrationParams())
+    d = thigh_direction(cal.apply(player.reading(forward_step())))
+    assert d[1] > 0.49 and abs(d[0]) < 1e-6  # forward goes forward
+
+    drift = rng.uniform(deg(20.0), deg(60.0), N_BONES) * rng.choice([-1.0, 1.0], N_BONES)
+    player.add_heading_drift(drift)
+    d = thigh_direction(cal.apply(player.reading(forward_step())))
+    assert abs(d[0]) > 0.1  # drifted: the avatar steps off at an angle
+
+    q_att = player.reading(IDENT)
+    np.testing.assert_allclose(heading_drift(cal, q_att), drift, atol=1e-9)
+    fixed = recalibrate_heading(cal, q_att)
+    d = thigh_direction(fixed.apply(player.reading(forward_step())))
+    assert d[1] > 0.49 and abs(d[0]) < 1e-6
+    err = tracking_error(player, fixed, rng)
+    assert err.max() < TOL_RAD
+    # the opposite sign (h' = h D) would be wrong
+    wrong = dataclasses.replace(
+        fixed, q_world_ref=quat.multiply(cal.q_world_ref, quat.about_z(drift))
+    )
+    assert tracking_error(player, wrong, rng).max() > np.radians(20.0)
