@@ -1,0 +1,300 @@
+"""BVH export of a solved pose sequence (for Blender, MotionBuilder, assimp and friends).
+
+Conventions of the written file (the one place where our world frame becomes BVH's):
+
+- **Axes.** BVH is conventionally Y up. Our world is Z up, +Y toward the screen, +X the player's
+  right. :data:`M_BVH_WORLD` maps world to BVH: ``(x, y, z) -> (-x, z, y)``, a proper rotation
+  (180 deg about (0, 1, 1) / sqrt 2), so the performer faces BVH +Z with their right toward -X,
+  the usual mocap convention (Blender's importer, default forward -Z / up Y, shows them facing
+  the viewer's -Y after its own conversion).
+- **Units.** Metres by default (``units="m"``, Blender imports them at scale 1); ``units="cm"``
+  multiplies every OFFSET and root position by 100.
+- **Hierarchy.** Our bone names: the root ``pelvis`` (at the pelvis joint) has six channels,
+  ``Xposition Yposition Zposition Zrotation Xrotation Yrotation``; every other joint has three,
+  ``Zrotation Xrotation Yrotation``. A BVH joint sits at its bone's base; ``neck`` is an extra
+  joint at the torso's tip (always zero rotation) carrying a head End Site; forearms end in hand
+  End Sites at the wrists and shins in foot End Sites at the ankles.
+- **Rest pose** is attention (every rotation zero), as our bone rotations are rotations away from
+  attention: the OFFSETs are the skeleton's attention-pose joint differences.
+- **Rotations.** Each joint's channel values are the local rotation ``q_parent^-1 * q_child``
+  (world rotations, converted to BVH axes), written as intrinsic Z, then X, then Y Euler angles in
+  degrees: the joint's matrix is ``Rz(z) @ Rx(x) @ Ry(y)``, the order of the channels.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+from imumocap.bones import BONE_INDEX, JOINT_INDEX, N_BONES, N_JOINTS
+from imumocap.errors import ImuMocapError
+from imumocap.geometry import quat
+from imumocap.skeleton.pose import PoseSequence
+
+Array = NDArray[np.float64]
+
+#: World (Z up) to BVH (Y up) axes: ``p_bvh = M_BVH_WORLD @ p_world``.
+M_BVH_WORLD: Array = np.array([[-1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, 1.0, 0.0]])
+#: The same change as a quaternion: ``q_bvh = Q_BVH_WORLD * q_world * Q_BVH_WORLD^-1``.
+Q_BVH_WORLD: Array = quat.from_matrix(M_BVH_WORLD)
+
+ROTATION_CHANNELS = ("Zrotation", "Xrotation", "Yrotation")
+ROOT_CHANNELS = ("Xposition", "Yposition", "Zposition", *ROTATION_CHANNELS)
+
+#: Length of the head End Site above the neck, metres (a stub so viewers draw a head bone).
+HEAD_STUB_M = 0.2
+
+_UNIT_SCALE = {"m": 1.0, "cm": 100.0}
+
+
+@dataclass(frozen=True)
+class BvhJoint:
+    """One joint of the written hierarchy.
+
+    ``name`` the BVH joint name; ``bone`` the bone whose rotation it carries (``None`` for the
+    neck, which never rotates locally); ``parent`` index into the joint list or -1; ``base`` the
+    skeleton joint where it sits; ``end`` the skeleton joint of its End Site, if any.
+    """
+
+    name: str
+    bone: str | None
+    parent: int
+    base: str
+    end: str | None = None
+
+
+#: The written hierarchy, parents before children (the order of the MOTION columns).
+HIERARCHY: tuple[BvhJoint, ...] = (
+    BvhJoint("pelvis", "pelvis", -1, "pelvis"),
+    BvhJoint("torso", "torso", 0, "spine"),
+    BvhJoint("neck", None, 1, "neck", end="head"),
+    BvhJoint("upper_arm_l", "upper_arm_l", 1, "shoulder_l"),
+    BvhJoint("forearm_l", "forearm_l", 3, "elbow_l", end="wrist_l"),
+    BvhJoint("upper_arm_r", "upper_arm_r", 1, "shoulder_r"),
+    BvhJoint("forearm_r", "forearm_r", 5, "elbow_r", end="wrist_r"),
+    BvhJoint("thigh_l", "thigh_l", 0, "hip_l"),
+    BvhJoint("shin_l", "shin_l", 7, "knee_l", end="ankle_l"),
+    BvhJoint("thigh_r", "thigh_r", 0, "hip_r"),
+    BvhJoint("shin_r", "shin_r", 9, "knee_r", end="ankle_r"),
+)
+
+
+def euler_zxy_from_matrix(m: Array) -> Array:
+    """Intrinsic Z-X-Y Euler angles (radians) of rotation matrices ``m (..., 3, 3)``.
+
+    Returns ``(..., 3)`` as ``(z, x, y)`` with ``m = Rz(z) @ Rx(x) @ Ry(y)``; ``x`` in
+    ``[-pi/2, pi/2]``. At gimbal lock (``|x| = pi/2``) ``y`` is set to zero.
+    """
+    # m = Rz Rx Ry: m[2,1] = sin x; m[0,1] = -sin z cos x; m[1,1] = cos z cos x;
+    # m[2,0] = -cos x sin y; m[2,2] = cos x cos y.
+    sx = np.clip(m[..., 2, 1], -1.0, 1.0)
+    x = np.arcsin(sx)
+    lock = np.abs(sx) > 1.0 - 1e-12
+    z = np.where(
+        lock, np.arctan2(m[..., 1, 0], m[..., 0, 0]), np.arctan2(-m[..., 0, 1], m[..., 1, 1])
+    )
+    y = np.where(lock, 0.0, np.arctan2(-m[..., 2, 0], m[..., 2, 2]))
+    return np.stack((z, x, y), axis=-1)
+
+
+def matrix_from_euler_zxy(zxy: Array) -> Array:
+    """``Rz(z) @ Rx(x) @ Ry(y)`` for angles ``(..., 3)`` in radians (the inverse of the above)."""
+    z, x, y = np.moveaxis(np.asarray(zxy, dtype=np.float64), -1, 0)
+    cz, sz, cx, sx, cy, sy = np.cos(z), np.sin(z), np.cos(x), np.sin(x), np.cos(y), np.sin(y)
+    return np.stack(
+        (
+            np.stack((cz * cy - sz * sx * sy, -sz * cx, cz * sy + sz * sx * cy), -1),
+            np.stack((sz * cy + cz * sx * sy, cz * cx, sz * sy - cz * sx * cy), -1),
+            np.stack((-cx * sy, sx, cx * cy), -1),
+        ),
+        -2,
+    )
+
+
+def rest_offsets(p_rest_joint: Array) -> tuple[Array, dict[str, Array]]:
+    """OFFSETs (world axes, metres) of :data:`HIERARCHY` from attention-pose joint positions.
+
+    Returns ``(offsets (J, 3), end_sites {joint name: offset})``.
+    """
+    p = dict(_rest_points(p_rest_joint))
+    offsets = np.zeros((len(HIERARCHY), 3))
+    ends: dict[str, Array] = {}
+    for j, bj in enumerate(HIERARCHY):
+        if bj.parent >= 0:
+            offsets[j] = p[bj.base] - p[HIERARCHY[bj.parent].base]
+        if bj.end is not None:
+            ends[bj.name] = p[bj.end] - p[bj.base]
+    return offsets, ends
+
+
+def _rest_points(p_rest_joint: Array) -> Iterable[tuple[str, Array]]:
+    for name, i in JOINT_INDEX.items():
+        yield name, p_rest_joint[i]
+    yield "head", p_rest_joint[JOINT_INDEX["neck"]] + np.array([0.0, 0.0, HEAD_STUB_M])
+
+
+def local_rotations(q_world_bone: Array) -> Array:
+    """Local rotation of every :data:`HIERARCHY` joint, ``q_parent^-1 * q_child`` (world axes).
+
+    ``q_world_bone (T, 10, 4)`` -> ``(T, J, 4)``. The neck carries the torso's rotation as its
+    world rotation, so its local rotation is the identity.
+    """
+    t_n = q_world_bone.shape[0]
+    q_world_joint = np.empty((t_n, len(HIERARCHY), 4))
+    for j, bj in enumerate(HIERARCHY):
+        src = bj.bone if bj.bone is not None else "torso"
+        q_world_joint[:, j] = q_world_bone[:, BONE_INDEX[src]]
+    out = np.empty_like(q_world_joint)
+    for j, bj in enumerate(HIERARCHY):
+        if bj.parent < 0:
+            out[:, j] = q_world_joint[:, j]
+        else:
+            out[:, j] = quat.multiply(
+                quat.conjugate(q_world_joint[:, bj.parent]), q_world_joint[:, j]
+            )
+    return out
+
+
+def motion_channels(seq: PoseSequence, scale: float = 1.0) -> Array:
+    """The MOTION block as numbers, ``(T, 6 + 3 (J - 1))``: root position then Euler degrees."""
+    q_local_world = local_rotations(seq.q_world_bone)
+    # Change of axes of a rotation: conjugate by the world-to-BVH rotation.
+    q_local_bvh = quat.multiply(
+        quat.multiply(Q_BVH_WORLD, q_local_world), quat.conjugate(Q_BVH_WORLD)
+    )
+    euler_deg = np.degrees(euler_zxy_from_matrix(quat.to_matrix(q_local_bvh)))
+    p_root_bvh = seq.p_world_joint[:, JOINT_INDEX["pelvis"]] @ M_BVH_WORLD.T * scale
+    return np.concatenate((p_root_bvh, euler_deg.reshape(len(seq), -1)), axis=1)
+
+
+def _frame_time(t_s: Array, frame_time_s: float | None) -> float:
+    if frame_time_s is not None:
+        return float(frame_time_s)
+    if t_s.shape[0] < 2:
+        return 0.01
+    dt = float(np.median(np.diff(t_s)))
+    if not dt > 0.0:
+        raise ImuMocapError("BVH export: frame times are not increasing")
+    return dt
+
+
+def format_bvh(
+    seq: PoseSequence,
+    p_rest_joint: Array,
+    frame_time_s: float | None = None,
+    units: str = "m",
+) -> str:
+    """The BVH text of ``seq`` (see the module notes for axes, units and channel order).
+
+    Parameters
+    ----------
+    seq
+        Solved frames: ``q_world_bone (T, 10, 4)`` unit ``(w, x, y, z)``, ``p_world_joint
+        (T, 15, 3)`` metres; ``t_s`` gives the frame time unless ``frame_time_s`` is set.
+    p_rest_joint
+        ``(15, 3)`` joint positions of the skeleton in the attention pose, metres (only the
+        differences matter).
+    units
+        ``"m"`` or ``"cm"``.
+    """
+    if units not in _UNIT_SCALE:
+        raise ImuMocapError(f"BVH export: units must be 'm' or 'cm', got {units!r}")
+    scale = _UNIT_SCALE[units]
+    p_rest = np.asarray(p_rest_joint, dtype=np.float64)
+    if p_rest.shape != (N_JOINTS, 3):
+        raise ImuMocapError(f"BVH export: rest joints must be ({N_JOINTS}, 3), got {p_rest.shape}")
+    if seq.q_world_bone.shape[1:] != (N_BONES, 4) or len(seq) < 1:
+        raise ImuMocapError("BVH export: needs at least one frame of (10, 4) bone rotations")
+    offsets, ends = rest_offsets(p_rest)
+    off_bvh = offsets @ M_BVH_WORLD.T * scale
+    lines: list[str] = ["HIERARCHY"]
+    children: dict[int, list[int]] = {j: [] for j in range(len(HIERARCHY))}
+    for j, bj in enumerate(HIERARCHY):
+        if bj.parent >= 0:
+            children[bj.parent].append(j)
+
+    def fmt(v: Array) -> str:
+        return " ".join(f"{float(c):.6f}" for c in v)
+
+    def emit(j: int, depth: int) -> None:
+        ind = "\t" * depth
+        bj = HIERARCHY[j]
+        kind = "ROOT" if bj.parent < 0 else "JOINT"
+        chans = ROOT_CHANNELS if bj.parent < 0 else ROTATION_CHANNELS
+        lines.append(f"{ind}{kind} {bj.name}")
+        lines.append(f"{ind}{{")
+        lines.append(f"{ind}\tOFFSET {fmt(off_bvh[j])}")
+        lines.append(f"{ind}\tCHANNELS {len(chans)} {' '.join(chans)}")
+        for c in children[j]:
+            emit(c, depth + 1)
+        if bj.name in ends:
+            lines.append(f"{ind}\tEnd Site")
+            lines.append(f"{ind}\t{{")
+            lines.append(f"{ind}\t\tOFFSET {fmt(M_BVH_WORLD @ ends[bj.name] * scale)}")
+            lines.append(f"{ind}\t}}")
+        lines.append(f"{ind}}}")
+
+    emit(0, 0)
+    data = motion_channels(seq, scale)
+    lines.append("MOTION")
+    lines.append(f"Frames: {len(seq)}")
+    lines.append(f"Frame Time: {_frame_time(np.asarray(seq.t_s), frame_time_s):.8f}")
+    body = "\n".join(" ".join(f"{v:.6f}" for v in row) for row in data)
+    return "\n".join(lines) + "\n" + body + "\n"
+
+
+def write_bvh(
+    path: str | os.PathLike[str],
+    seq: PoseSequence,
+    p_rest_joint: Array,
+    frame_time_s: float | None = None,
+    units: str = "m",
+) -> Path:
+    """Write :func:`format_bvh` to ``path`` (atomically: a temporary file, then rename)."""
+    out = Path(path)
+    text = format_bvh(seq, p_rest_joint, frame_time_s, units)
+    tmp = out.with_name(out.name + ".tmp")
+    try:
+        tmp.write_text(text, encoding="ascii")
+        os.replace(tmp, out)
+    except OSError as e:
+        raise ImuMocapError(f"cannot write BVH file {out}: {e.strerror or e}") from e
+    return out
+
+
+def forward_kinematics(
+    q_world_bone: Array, p_world_root: Array, p_rest_joint: Array
+) -> dict[str, Array]:
+    """World positions of every hierarchy joint and End Site, the way a BVH player computes them.
+
+    For tests and cross-checks: ``{name: (T, 3)}`` with End Sites named ``<joint>_end``.
+    """
+    offsets, ends = rest_offsets(np.asarray(p_rest_joint, dtype=np.float64))
+    q_local = local_rotations(q_world_bone)
+    t_n = q_world_bone.shape[0]
+    q_g = np.empty((t_n, len(HIERARCHY), 4))
+    out: dict[str, Array] = {}
+    for j, bj in enumerate(HIERARCHY):
+        if bj.parent < 0:
+            q_g[:, j] = q_local[:, j]
+            out[bj.name] = np.asarray(p_world_root, dtype=np.float64)
+        else:
+            q_g[:, j] = quat.multiply(q_g[:, bj.parent], q_local[:, j])
+            out[bj.name] = out[HIERARCHY[bj.parent].name] + quat.rotate(
+                q_g[:, bj.parent], offsets[j]
+            )
+        if bj.name in ends:
+            out[bj.name + "_end"] = out[bj.name] + quat.rotate(q_g[:, j], ends[bj.name])
+    return out
+
+
+#: Which skeleton joint each hierarchy joint (and End Site) lands on.
+JOINT_OF: dict[str, str] = {
+    **{bj.name: bj.base for bj in HIERARCHY},
+    **{bj.name + "_end": bj.end for bj in HIERARCHY if bj.end is not None},
+}
