@@ -64,10 +64,34 @@ sensors:
   #     ids_to_channels: {0: 13, 1: 14, 2: 15, 3: 16, 4: 17, 5: 18, 6: 19, 7: 20, 8: 21, 9: 22}
 
 game:
-  straight_dot: 0.95        # paper IV.G
-  aimed_dot: 0.975          # paper IV.G
-  respawn_s: 2.0
-  moving_after_hits: 3
+  straight_dot: 0.95        # paper IV.G: forearm . upper arm above this = straight arm
+  aimed_dot: 0.975          # paper IV.G: upper arm . shoulder-to-target above this = aimed
+  respawn_s: 2.0            # a new target this long after a hit
+  moving_after_hits: 3      # paper: targets move after three hits
+  laser_arm: right          # right | left: the arm with the wrist laser
+  first_spawn_s: 1.0        # first target this long after the game starts
+  # Spawn cone about the laser shoulder, toward the screen (+Y); azimuth positive to the right.
+  spawn_distance_min_m: 1.5
+  spawn_distance_max_m: 3.0
+  spawn_azimuth_deg: 35.0   # +-35 degrees
+  spawn_elevation_min_deg: -10.0
+  spawn_elevation_max_deg: 35.0
+  target_radius_m: 0.2
+  min_target_height_m: 0.3  # no target path comes lower than this above the floor
+  laser_s: 0.35             # how long the beam shows after a hit
+  laser_range_m: 5.0        # aiming-ray length when there is no target to measure it by
+  explosion_pieces: 12
+  explosion_speed_m_s: 3.0
+  piece_lifetime_s: 3.0
+  gravity_m_s2: 9.81
+  # Moving targets: Lissajous path about the spawn point (vertical 1.5x the lateral rate),
+  # rate motion_hz at level 1, +motion_speedup of it per further level, at most motion_max_hz.
+  motion_lateral_m: 0.6
+  motion_vertical_m: 0.3
+  motion_hz: 0.15
+  motion_speedup: 0.25
+  motion_max_hz: 1.0
+  points_per_hit: 100       # a moving target at level L scores (1 + L) times this
 
 render:
   width: 1280
