@@ -18,18 +18,23 @@ from imumocap.calibration.remap import (
     unity_from_world_point,
     unity_from_world_quat,
 )
+from imumocap.calibration.wizard import Phase, Wizard, WizardState, schedule_from_events
 
 __all__ = [
     "Calibration",
     "CalibrationParams",
     "CalibrationReport",
+    "Phase",
     "SmoothingParams",
+    "Wizard",
+    "WizardState",
     "axis_remap_quat",
     "calibrate",
     "calibration_report",
     "heading_drift",
     "recalibrate_heading",
     "remap_to_world",
+    "schedule_from_events",
     "unity_from_world_point",
     "unity_from_world_quat",
 ]

@@ -1,0 +1,279 @@
+"""The calibration wizard with a fake clock, and the end-to-end property through it."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+from synthetic_player import IDENT, Player, make_player, pose_truth, random_test_poses
+
+from imumocap.bones import BONE_INDEX, N_BONES
+from imumocap.calibration.calibrate import Calibration
+from imumocap.calibration.params import CalibrationParams
+from imumocap.calibration.wizard import Phase, Wizard, WizardState, schedule_from_events
+from imumocap.errors import CalibrationError
+from imumocap.geometry import quat
+
+SEED = 777
+DT = 0.01  # a 100 Hz frame loop
+TOL_RAD = np.radians(0.5)
+ALL_VALID = np.ones(N_BONES, dtype=bool)
+
+
+def run(
+    wiz: Wizard,
+    player: Player,
+    t0: float,
+    t1: float,
+    *,
+    truth=None,
+    valid=None,
+    log=None,
+) -> WizardState:
+    """Drive the wizard from t0 to t1 with a player who holds whatever pose it shows.
+
+    ``truth(t, state)`` may override the true bone rotations; ``valid(t)`` the validity mask;
+    ``log`` collects (t, readings, valid) for a replay.
+    """
+    state = wiz.state
+    for k in range(round(t0 / DT), round(t1 / DT) + 1):
+        t = k * DT
+        q_true = truth(t, state) if truth else None
+        if q_true is None:
+            q_true = pose_truth(wiz.params, state.pose) if state.pose else IDENT
+        q = player.reading(q_true)
+        v = ALL_VALID if valid is None else valid(t)
+        if log is not None:
+            log.append((t, q, v))
+        state = wiz.update(t, q, v)
+    return state
+
+
+def tracking_error(player, cal, rng, n=20):
+    q_true = random_test_poses(rng, n)
+    return quat.angle_between(cal.apply(player.reading(q_true)), q_true)
+
+
+def test_starts_idle_and_idle_passes_nothing():
+    wiz = Wizard(CalibrationParams())
+    s = wiz.update(1.0, IDENT, ALL_VALID)
+    assert s.phase is Phase.IDLE and s.calibration is None and s.pose is None
+    assert wiz.pop_events() == []
+    assert Wizard(CalibrationParams(), Calibration.identity()).state.tracking
+
+
+@pytest.mark.parametrize("use_bow", [False, True])
+def test_phase_order_and_events_with_fake_clock(use_bow):
+    params = CalibrationParams(use_bow=use_bow)
+    player = make_player(np.random.default_rng(SEED), pelvis_shares_torso=not use_bow)
+    wiz = Wizard(params)
+    s = wiz.start(0.0)
+    assert (s.phase, s.pose, s.seconds_left) == (Phase.ATTENTION, "attention", 4.0)
+    s = run(wiz, player, 0.0, 1.0)
+    assert s.seconds_left == pytest.approx(3.0, abs=1e-9) and s.title == "Attention pose"
+    s = run(wiz, player, 1.01, 20.0)
+    assert s.tracking and s.calibration is not None
+    phases = ["attention", "tpose"] + (["bow"] if use_bow else []) + ["attention_final"]
+    expected = []
+    for i, name in enumerate(phases):
+        expected += [("phase", name, 4.0 * i), ("sample", name, 4.0 * (i + 1))]
+    expected.append(("phase", "tracking", 4.0 * len(phases)))
+    events = wiz.pop_events()
+    assert [e[:2] for e in events] == [e[:2] for e in expected]
+    np.testing.assert_allclose([e[2] for e in events], [e[2] for e in expected], atol=1e-9)
+    assert wiz.pop_events() == []
+    assert s.sampled == tuple(phases)
+
+
+# --- the key end-to-end property, through the wizard -----------------------------------------
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_wizard_recovers_bone_rotations_for_random_players(seed):
+    rng = np.random.default_rng(SEED + seed)
+    player = make_player(rng)  # headings 0-360, mounting up to 45 deg, off square up to 10 deg
+    wiz = Wizard(CalibrationParams())
+    wiz.start(0.0)
+    cal = run(wiz, player, 0.0, 13.0).calibration
+    assert cal is not None
+    err = tracking_error(player, cal, rng)
+    assert err.max() < TOL_RAD, np.degrees(err.max(axis=0))
+    # the same run with the heading correction disabled is badly wrong
+    no_h = dataclasses.replace(cal, q_world_ref=IDENT.copy())
+    assert np.median(tracking_error(player, no_h, rng).max(axis=0)) > np.radians(20.0)
+
+
+def test_wizard_with_bow_calibrates_ten_independent_headings():
+    rng = np.random.default_rng(SEED)
+    player = make_player(rng, pelvis_shares_torso=False)
+    wiz = Wizard(CalibrationParams(use_bow=True))
+    wiz.start(0.0)
+    cal = run(wiz, player, 0.0, 17.0).calibration
+    assert cal is not None and cal.heading_source[BONE_INDEX["pelvis"]] == "bow"
+    assert tracking_error(player, cal, rng).max() < TOL_RAD
+
+
+def test_wizard_without_bow_fails_only_for_an_independent_pelvis():
+    rng = np.random.default_rng(SEED)
+    player = make_player(rng, pelvis_shares_torso=False)
+    wiz = Wizard(CalibrationParams())
+    wiz.start(0.0)
+    cal = run(wiz, player, 0.0, 13.0).calibration
+    assert cal is not None
+    err = tracking_error(player, cal, rng)
+    p = BONE_INDEX["pelvis"]
+    assert err[:, p].max() > np.radians(20.0)
+    assert np.delete(err, p, axis=1).max() < TOL_RAD
+
+
+# --- weak bones, missing sensors ---------------------------------------------------------------
+
+
+def test_weak_bone_is_named_and_the_tpose_is_repeated():
+    rng = np.random.default_rng(SEED)
+    params = CalibrationParams()
+    player = make_player(rng)
+
+    def lazy_forearm(t, state):
+        if state.pose == "tpose" and state.attempt == 1:
+            q = pose_truth(params, "tpose")
+            q[BONE_INDEX["forearm_r"]] = IDENT[0]  # strap slipped: the sensor did not turn
+            return q
+        return None
+
+    wiz = Wizard(params)
+    wiz.start(0.0)
+    s = run(wiz, player, 0.0, 8.0, truth=lazy_forearm)
+    assert s.phase is Phase.TPOSE and s.attempt == 2
+    assert s.weak_bones == ("forearm_r",)
+    assert any("forearm_r (0.0 deg)" in w for w in s.warnings)
+    assert "forearm_r" in s.instruction and s.calibration is None
+    s = run(wiz, player, 8.01, 17.0, truth=lazy_forearm)
+    assert s.tracking and s.weak_bones == () and s.warnings == ()
+    samples = [e[1] for e in wiz.pop_events() if e[0] == "sample"]
+    assert samples == ["attention", "tpose", "tpose", "attention_final"]
+    assert tracking_error(player, s.calibration, rng).max() < TOL_RAD
+
+
+def test_missing_sensors_delay_the_sample_and_are_named():
+    rng = np.random.default_rng(SEED)
+    player = make_player(rng)
+    wiz = Wizard(CalibrationParams())
+    wiz.start(0.0)
+
+    def shin_gone(t):
+        v = ALL_VALID.copy()
+        if 3.0 <= t < 4.5:
+            v[BONE_INDEX["shin_l"]] = False
+        return v
+
+    s = run(wiz, player, 0.0, 4.2, valid=shin_gone)
+    assert s.phase is Phase.ATTENTION and s.seconds_left == 0.0
+    assert s.missing_bones == ("shin_l",)
+    assert "Waiting for sensors: shin_l" in s.instruction
+    assert not [e for e in wiz.pop_events() if e[0] == "sample"]
+    s = run(wiz, player, 4.21, 4.6, valid=shin_gone)
+    assert s.phase is Phase.TPOSE and s.missing_bones == ()
+    (sample,) = [e for e in wiz.pop_events() if e[0] == "sample"]
+    assert sample[1] == "attention" and sample[2] == pytest.approx(4.5, abs=1e-9)
+
+
+def test_a_nan_reading_counts_as_missing():
+    wiz = Wizard(CalibrationParams())
+    wiz.start(0.0)
+    q = IDENT.copy()
+    q[2] = np.nan
+    s = wiz.update(5.0, q, ALL_VALID)
+    assert s.missing_bones == ("upper_arm_l",) and s.phase is Phase.ATTENTION
+
+
+# --- re-run, heading-only, cancel, replay ----------------------------------------------------
+
+
+def test_rerun_keeps_the_old_calibration_until_the_new_one_is_ready():
+    rng = np.random.default_rng(SEED)
+    player = make_player(rng)
+    wiz = Wizard(CalibrationParams())
+    wiz.start(0.0)
+    old = run(wiz, player, 0.0, 13.0).calibration
+    player = make_player(rng)  # sensors restarted: new headings, re-strapped
+    s = wiz.start(20.0)
+    assert s.phase is Phase.ATTENTION and s.calibration is old and s.sampled == ()
+    s = run(wiz, player, 20.0, 29.0)
+    assert s.calibration is old and s.phase is Phase.ATTENTION_FINAL
+    s = run(wiz, player, 29.01, 33.0)
+    assert s.tracking and s.calibration is not old
+    assert tracking_error(player, s.calibration, rng).max() < TOL_RAD
+    assert tracking_error(player, old, rng).max() > np.radians(20.0)
+
+
+def test_heading_only_recalibration_fixes_drift():
+    rng = np.random.default_rng(SEED)
+    player = make_player(rng)
+    wiz = Wizard(CalibrationParams())
+    with pytest.raises(CalibrationError, match="needs a full calibration first"):
+        wiz.start_heading_only(0.0)
+    wiz.start(0.0)
+    run(wiz, player, 0.0, 13.0)
+    wiz.pop_events()
+    player.add_heading_drift(rng.uniform(np.radians(15.0), np.radians(40.0), N_BONES))
+    assert tracking_error(player, wiz.calibration, rng).max() > np.radians(10.0)
+    s = wiz.start_heading_only(30.0)
+    assert (s.phase, s.pose) == (Phase.HEADING, "attention")
+    s = run(wiz, player, 30.0, 34.5)
+    assert s.tracking
+    assert wiz.pop_events() == [
+        ("phase", "heading", 30.0),
+        ("sample", "heading", pytest.approx(34.0, abs=1e-9)),
+        ("phase", "tracking", pytest.approx(34.0, abs=1e-9)),
+    ]
+    assert tracking_error(player, s.calibration, rng).max() < TOL_RAD
+
+
+def test_cancel_keeps_the_previous_calibration():
+    rng = np.random.default_rng(SEED)
+    player = make_player(rng)
+    wiz = Wizard(CalibrationParams())
+    wiz.start(0.0)
+    old = run(wiz, player, 0.0, 13.0).calibration
+    wiz.start(20.0)
+    run(wiz, player, 20.0, 22.0)
+    s = wiz.cancel(22.5)
+    assert s.tracking and s.calibration is old
+
+
+def test_logged_events_replay_the_same_schedule_headless():
+    rng = np.random.default_rng(SEED)
+    params = CalibrationParams()
+    player = make_player(rng)
+
+    def lazy_thigh(t, state):  # one repeat of the T-pose, so the replay must repeat it too
+        if state.pose == "tpose" and state.attempt == 1:
+            q = pose_truth(params, "tpose")
+            q[BONE_INDEX["thigh_l"]] = IDENT[0]
+            return q
+        return None
+
+    live = Wizard(params)
+    log: list = []
+    live.start(0.5)
+    run(live, player, 0.5, 10.0, truth=lazy_thigh, log=log)
+    live.start(10.0)  # a restart mid-run: dropped from the schedule
+    run(live, player, 10.01, 30.0, truth=lazy_thigh, log=log)
+    events = live.pop_events()
+    runs = schedule_from_events(events)
+    assert len(runs) == 1 and runs[0].kind == "full" and runs[0].start_s == 10.0
+    assert len(runs[0].sample_times_s) == 4
+
+    replay = Wizard(dataclasses.replace(params, countdown_s=1.0))  # countdowns not used
+    replay.start(runs[0].start_s, runs[0].sample_times_s)
+    for t, q, v in log:
+        if t >= runs[0].start_s:
+            s = replay.update(t, q, v)
+    assert s.tracking
+    q = quat.random(rng, (N_BONES,))
+    np.testing.assert_allclose(replay.calibration.apply(q), live.calibration.apply(q), atol=1e-12)
+    replay_samples = [e for e in replay.pop_events() if e[0] == "sample"]
+    live_samples = [e for e in events if e[0] == "sample" and e[2] >= 10.0]
+    assert replay_samples == live_samples
