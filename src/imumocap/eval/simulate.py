@@ -31,7 +31,7 @@ source off, and ``dataclasses.replace`` switches single ones back on.
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field, replace
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -41,6 +41,9 @@ from imumocap.calibration.params import CalibrationParams
 from imumocap.config import DEFAULT_CHANNELS
 from imumocap.errors import ImuMocapError
 from imumocap.geometry import quat
+
+if TYPE_CHECKING:
+    from imumocap.io.recording import Recording
 
 Array = NDArray[np.float64]
 
@@ -178,6 +181,23 @@ class Simulation:
     def calibration_times(self) -> tuple[float, ...]:
         return tuple(t for kind, _, t in self.events if kind == "sample")
 
+    def to_recording(self, channels: dict[str, int] | None = None) -> Recording:
+        """The streams and wizard events as an in-memory :class:`Recording`."""
+        from imumocap.io.recording import Recording
+
+        bone_of = {ch: b for b, ch in (channels or DEFAULT_CHANNELS).items()}
+        return Recording.from_arrays(
+            self.t_s,
+            self.channel,
+            self.q_ref_sensor,
+            events=[(t, kind, {"pose": pose}) for kind, pose, t in self.events],
+            header={
+                "channels": {str(ch): bone_of[int(ch)] for ch in np.unique(self.channel)},
+                "sample_rate_hz": self.model.rate_hz,
+                "meta": {"simulated": True, "motion_start_s": self.motion_start_s},
+            },
+        )
+
     def report_params(self) -> dict[str, Any]:
         """The error model as a JSON-ready mapping."""
         return asdict(self.model)
@@ -188,7 +208,7 @@ class Simulation:
 
 def _random_rotations(rng: np.random.Generator, shape: tuple[int, ...], max_deg: float) -> Array:
     """Rotations with a uniformly random axis and an angle uniform in ``[0, max_deg]``."""
-    axis = rng.normal(size=shape + (3,))
+    axis = rng.normal(size=(*shape, 3))
     axis /= np.linalg.norm(axis, axis=-1, keepdims=True)
     angle = rng.uniform(0.0, np.radians(max_deg), size=shape)
     return quat.from_axis_angle(axis, angle)
@@ -354,7 +374,7 @@ def simulate(
     jitter_rng, _ = seeds[7].spawn(2)
     jitter = jitter_rng.normal(0.0, model.jitter_ms * 1e-3, size=(n_k, n_b))
     jitter = np.clip(jitter, -0.4 * period, 0.4 * period)
-    t_rep = t_true + jitter
+    t_rep = np.maximum(t_true + jitter, 0.0)  # no sample before the recording starts
     keep = drop_rng.uniform(size=(n_k, n_b)) >= model.dropout_fraction
     keep[0] = True  # every sensor reports at least its first sample
 
@@ -366,7 +386,7 @@ def simulate(
     t_flat, ch_flat, q_flat = t_flat[order], ch_flat[order], q_flat[order]
     t0 = float(t_flat[0])
 
-    events = [("sample", n, t0 + ts) for n, ts in zip(names, sample_times)]
+    events = [("sample", n, t0 + ts) for n, ts in zip(names, sample_times, strict=True)]
     truth = TruthMotion(t_s=t_m + motion_start, q_world_bone=q_m.copy(), p_world_root=p_m.copy())
     draws = {
         "heading_deg": np.degrees(heading_rad).tolist(),

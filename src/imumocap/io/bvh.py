@@ -24,7 +24,7 @@ Conventions of the written file (the one place where our world frame becomes BVH
 from __future__ import annotations
 
 import os
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -183,33 +183,10 @@ def _frame_time(t_s: Array, frame_time_s: float | None) -> float:
     return dt
 
 
-def format_bvh(
-    seq: PoseSequence,
-    p_rest_joint: Array,
-    frame_time_s: float | None = None,
-    units: str = "m",
-) -> str:
-    """The BVH text of ``seq`` (see the module notes for axes, units and channel order).
-
-    Parameters
-    ----------
-    seq
-        Solved frames: ``q_world_bone (T, 10, 4)`` unit ``(w, x, y, z)``, ``p_world_joint
-        (T, 15, 3)`` metres; ``t_s`` gives the frame time unless ``frame_time_s`` is set.
-    p_rest_joint
-        ``(15, 3)`` joint positions of the skeleton in the attention pose, metres (only the
-        differences matter).
-    units
-        ``"m"`` or ``"cm"``.
-    """
-    if units not in _UNIT_SCALE:
-        raise ImuMocapError(f"BVH export: units must be 'm' or 'cm', got {units!r}")
-    scale = _UNIT_SCALE[units]
+def _hierarchy_lines(p_rest_joint: Array, scale: float) -> list[str]:
     p_rest = np.asarray(p_rest_joint, dtype=np.float64)
     if p_rest.shape != (N_JOINTS, 3):
         raise ImuMocapError(f"BVH export: rest joints must be ({N_JOINTS}, 3), got {p_rest.shape}")
-    if seq.q_world_bone.shape[1:] != (N_BONES, 4) or len(seq) < 1:
-        raise ImuMocapError("BVH export: needs at least one frame of (10, 4) bone rotations")
     offsets, ends = rest_offsets(p_rest)
     off_bvh = offsets @ M_BVH_WORLD.T * scale
     lines: list[str] = ["HIERARCHY"]
@@ -240,12 +217,64 @@ def format_bvh(
         lines.append(f"{ind}}}")
 
     emit(0, 0)
-    data = motion_channels(seq, scale)
+    return lines
+
+
+def _check_seq(seq: PoseSequence, units: str) -> float:
+    if units not in _UNIT_SCALE:
+        raise ImuMocapError(f"BVH export: units must be 'm' or 'cm', got {units!r}")
+    if seq.q_world_bone.shape[1:] != (N_BONES, 4) or len(seq) < 1:
+        raise ImuMocapError("BVH export: needs at least one frame of (10, 4) bone rotations")
+    return _UNIT_SCALE[units]
+
+
+def iter_bvh_text(
+    seq: PoseSequence,
+    p_rest_joint: Array,
+    frame_time_s: float | None = None,
+    units: str = "m",
+    block: int = 8192,
+) -> Iterator[str]:
+    """The BVH text of ``seq`` in pieces: the hierarchy, then blocks of ``block`` MOTION rows.
+
+    Parameters
+    ----------
+    seq
+        Solved frames: ``q_world_bone (T, 10, 4)`` unit ``(w, x, y, z)``, ``p_world_joint
+        (T, 15, 3)`` metres; ``t_s`` gives the frame time unless ``frame_time_s`` is set.
+    p_rest_joint
+        ``(15, 3)`` joint positions of the skeleton in the attention pose, metres (only the
+        differences matter), e.g. ``Skeleton.rest_joints()``.
+    units
+        ``"m"`` or ``"cm"``.
+    """
+    scale = _check_seq(seq, units)
+    lines = _hierarchy_lines(p_rest_joint, scale)
     lines.append("MOTION")
     lines.append(f"Frames: {len(seq)}")
     lines.append(f"Frame Time: {_frame_time(np.asarray(seq.t_s), frame_time_s):.8f}")
-    body = "\n".join(" ".join(f"{v:.6f}" for v in row) for row in data)
-    return "\n".join(lines) + "\n" + body + "\n"
+    yield "\n".join(lines) + "\n"
+    n_cols = 6 + 3 * (len(HIERARCHY) - 1)
+    row_fmt = " ".join(["%.6f"] * n_cols)
+    for b0 in range(0, len(seq), block):
+        part = PoseSequence(
+            seq.t_s[b0 : b0 + block],
+            seq.q_world_bone[b0 : b0 + block],
+            seq.p_world_joint[b0 : b0 + block],
+            seq.planted[b0 : b0 + block],
+        )
+        data = motion_channels(part, scale)
+        yield "\n".join(row_fmt % tuple(row) for row in data) + "\n"
+
+
+def format_bvh(
+    seq: PoseSequence,
+    p_rest_joint: Array,
+    frame_time_s: float | None = None,
+    units: str = "m",
+) -> str:
+    """The whole BVH text of ``seq`` as one string (see :func:`iter_bvh_text`)."""
+    return "".join(iter_bvh_text(seq, p_rest_joint, frame_time_s, units))
 
 
 def write_bvh(
@@ -254,15 +283,24 @@ def write_bvh(
     p_rest_joint: Array,
     frame_time_s: float | None = None,
     units: str = "m",
+    progress: Callable[[int], None] | None = None,
 ) -> Path:
-    """Write :func:`format_bvh` to ``path`` (atomically: a temporary file, then rename)."""
+    """Write ``seq`` as BVH to ``path`` (a temporary file, then rename, so no half file stays).
+
+    ``progress(n_frames)`` is called after each written block.
+    """
     out = Path(path)
-    text = format_bvh(seq, p_rest_joint, frame_time_s, units)
     tmp = out.with_name(out.name + ".tmp")
+    block = 8192
     try:
-        tmp.write_text(text, encoding="ascii")
+        with open(tmp, "w", encoding="ascii", newline="\n") as fh:
+            for k, piece in enumerate(iter_bvh_text(seq, p_rest_joint, frame_time_s, units, block)):
+                fh.write(piece)
+                if progress is not None and k > 0:
+                    progress(min(block, len(seq) - (k - 1) * block))
         os.replace(tmp, out)
     except OSError as e:
+        tmp.unlink(missing_ok=True)
         raise ImuMocapError(f"cannot write BVH file {out}: {e.strerror or e}") from e
     return out
 

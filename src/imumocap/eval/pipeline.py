@@ -1,0 +1,372 @@
+"""Headless pipeline: a recorded (or simulated) session to solved poses, files and scores.
+
+The steps, each a function so tests and tools can call them on their own:
+
+1. :func:`load_stream` reads a native recording (``.imurec``) or a CSV stream
+   (``t_s,channel,qw,qx,qy,qz``);
+2. :func:`calibration_instants` finds when the poses were held: the recording's wizard events,
+   else times given by the user, else the default wizard schedule (4 s countdowns back to back
+   from the first sample: attention at 4 s, T-pose at 8 s, attention again at 12 s);
+3. :func:`resample_channels` brings every channel onto one frame clock (slerp between the two
+   samples around each frame time, or latest-sample-hold);
+4. :func:`solve_stream` calibrates with the readings at the pose instants (Eq. 2-8), applies
+   the calibration to every frame and runs the foot-anchored solver (Eq. 9-10);
+5. :func:`export_files` writes BVH and pose CSV; :func:`evaluate` scores against a truth motion.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from imumocap.bones import BONES, N_BONES
+from imumocap.calibration.calibrate import Calibration, calibrate
+from imumocap.calibration.params import CalibrationParams
+from imumocap.config import Config
+from imumocap.errors import ImuMocapError, RecordingError
+from imumocap.geometry import quat
+from imumocap.io.recording import Recording, is_recording, read_recording
+from imumocap.skeleton.model import Skeleton
+from imumocap.skeleton.params import SolverParams
+from imumocap.skeleton.pose import PoseSequence
+from imumocap.skeleton.solver import solve_batch
+
+Array = NDArray[np.float64]
+Progress = Callable[[str, int], None]
+
+#: Frame rate used when a recording's own rate cannot be estimated.
+DEFAULT_RATE_HZ = 100.0
+RESAMPLE_METHODS = ("slerp", "hold")
+
+
+class PipelineError(ImuMocapError):
+    """A recording that cannot be exported as asked (missing channel, bad times)."""
+
+
+# --- 1. input --------------------------------------------------------------------------------
+
+
+def load_stream(path: str | os.PathLike[str]) -> Recording:
+    """Read a native recording or a CSV stream; the format is recognised by its content."""
+    p = Path(path)
+    if not p.exists():
+        raise RecordingError(f"{p}: no such file")
+    if p.is_dir():
+        raise RecordingError(f"{p}: is a directory, not a recording")
+    if is_recording(p):
+        return read_recording(p)
+    try:
+        from imumocap.io.csvstream import read_csv_stream
+    except ImportError as e:  # pragma: no cover - the module ships with the package
+        raise RecordingError(f"{p}: not a native recording and no CSV reader available") from e
+    return read_csv_stream(p)
+
+
+def bone_channels(rec: Recording, config: Config) -> dict[str, int]:
+    """Bone to channel: the recording header's map where it names all ten bones, else config."""
+    from_header = {bone: ch for ch, bone in rec.channel_to_bone().items()}
+    if all(b in from_header for b in BONES):
+        return {b: from_header[b] for b in BONES}
+    return {b: int(config.channels[b]) for b in BONES}
+
+
+# --- 2. calibration instants ----------------------------------------------------------------
+
+
+def parse_times(text: str) -> list[float]:
+    """``"4,8,12"`` -> ``[4.0, 8.0, 12.0]``, with a one-line error for anything else."""
+    try:
+        times = [float(part) for part in text.split(",")]
+    except ValueError:
+        raise PipelineError(
+            f"--calibration-times: expected comma-separated seconds like 4,8,12, got {text!r}"
+        ) from None
+    if not all(np.isfinite(times)):
+        raise PipelineError(f"--calibration-times: not finite: {text!r}")
+    return times
+
+
+def pose_names(use_bow: bool) -> tuple[str, ...]:
+    return ("attention", "tpose", "bow", "attention_final") if use_bow else CALIBRATION_POSES
+
+
+CALIBRATION_POSES: tuple[str, ...] = ("attention", "tpose", "attention_final")
+
+
+def calibration_instants(
+    rec: Recording,
+    params: CalibrationParams,
+    override: Sequence[float] | None = None,
+) -> tuple[dict[str, float], str]:
+    """Pose name -> time (recording seconds) at which each pose was held, and where it came from.
+
+    ``override`` (``--calibration-times``): three times (attention, T-pose, attention again) or,
+    with ``params.use_bow``, four (attention, T-pose, bow, attention again). Otherwise the
+    recording's first calibration run; otherwise the default wizard schedule, ``countdown_s``
+    apart from the first sample.
+    """
+    names = pose_names(params.use_bow)
+    if override is not None:
+        if len(override) != len(names):
+            raise PipelineError(
+                f"--calibration-times: expected {len(names)} times ({', '.join(names)}), "
+                f"got {len(override)}"
+            )
+        times, source = dict(zip(names, (float(t) for t in override), strict=True)), "option"
+    else:
+        from_events = rec.calibration_times()
+        if all(n in from_events for n in names):
+            times, source = {n: from_events[n] for n in names}, "events"
+        else:
+            t0 = float(np.min(rec.t_s)) if len(rec) else 0.0
+            times = {n: t0 + (k + 1) * params.countdown_s for k, n in enumerate(names)}
+            source = "default schedule"
+    order = [times[n] for n in names]
+    if any(b <= a for a, b in zip(order, order[1:], strict=False)):
+        raise PipelineError(f"calibration times must increase: {', '.join(map(str, order))}")
+    lo, hi = float(np.min(rec.t_s)), float(np.max(rec.t_s))
+    if order[0] < lo or order[-1] > hi:
+        raise PipelineError(
+            f"calibration times {order[0]:g}-{order[-1]:g} s fall outside the recording "
+            f"({lo:g}-{hi:g} s, {source})"
+        )
+    return times, source
+
+
+# --- 3. resampling --------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class ChannelStream:
+    """One channel's samples in time order: ``t_s (n,)``, ``q (n, 4)``."""
+
+    t_s: Array
+    q: Array
+
+
+def split_channels(rec: Recording, channels: Mapping[str, int]) -> list[ChannelStream]:
+    """Each bone's samples (BONES order), sorted by time, duplicates of a time dropped."""
+    out = []
+    missing = []
+    for bone in BONES:
+        sel = np.flatnonzero(rec.channel == int(channels[bone]))
+        if sel.size == 0:
+            missing.append(f"{bone} (channel {channels[bone]})")
+            continue
+        t = rec.t_s[sel]
+        order = np.argsort(t, kind="stable")
+        t, q = t[order], rec.q_ref_sensor[sel][order]
+        keep = np.concatenate(([True], np.diff(t) > 0.0))
+        out.append(ChannelStream(t[keep], quat.normalize(q[keep])))
+    if missing:
+        raise PipelineError(f"recording has no samples for {', '.join(missing)}")
+    return out
+
+
+def sample_channel(stream: ChannelStream, t_s: Array, method: str = "slerp") -> Array:
+    """The channel's orientation at times ``t_s (F,)``: ``(F, 4)``.
+
+    ``slerp`` interpolates between the samples before and after each time; ``hold`` takes the
+    latest sample at or before it (what the live app shows). Before the first sample both hold
+    the first sample.
+    """
+    t, q = stream.t_s, stream.q
+    if t.shape[0] == 1:
+        return np.repeat(q, t_s.shape[0], axis=0)
+    i = np.searchsorted(t, t_s, side="right") - 1
+    if method == "hold":
+        return q[np.clip(i, 0, t.shape[0] - 1)]
+    i = np.clip(i, 0, t.shape[0] - 2)
+    u = np.clip((t_s - t[i]) / (t[i + 1] - t[i]), 0.0, 1.0)
+    return quat.slerp(q[i], q[i + 1], u)
+
+
+def estimate_rate_hz(streams: Sequence[ChannelStream]) -> float:
+    """The recording's sample rate: the median of each channel's median sample interval."""
+    dts = [float(np.median(np.diff(s.t_s))) for s in streams if s.t_s.shape[0] > 1]
+    if not dts:
+        return DEFAULT_RATE_HZ
+    dt = float(np.median(dts))
+    return float(np.clip(round(1.0 / dt, 3), 1.0, 2000.0)) if dt > 0 else DEFAULT_RATE_HZ
+
+
+def frame_clock(streams: Sequence[ChannelStream], rate_hz: float) -> Array:
+    """Frame times from the latest first sample to the earliest last sample of all channels."""
+    t0 = max(float(s.t_s[0]) for s in streams)
+    t1 = min(float(s.t_s[-1]) for s in streams)
+    if t1 <= t0:
+        raise PipelineError("the channels' sample times do not overlap")
+    n = int(np.floor((t1 - t0) * rate_hz + 1e-9)) + 1
+    return t0 + np.arange(n) / rate_hz
+
+
+def resample_channels(streams: Sequence[ChannelStream], t_s: Array, method: str = "slerp") -> Array:
+    """Every bone's reading at frame times ``t_s (F,)``: ``(F, 10, 4)``."""
+    if method not in RESAMPLE_METHODS:
+        raise PipelineError(f"resample method must be one of {RESAMPLE_METHODS}, got {method!r}")
+    out = np.empty((t_s.shape[0], N_BONES, 4))
+    for b, s in enumerate(streams):
+        out[:, b] = sample_channel(s, t_s, method)
+    return out
+
+
+# --- 4. calibrate and solve -------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Solved:
+    """What :func:`solve_stream` returns."""
+
+    poses: PoseSequence
+    calibration: Calibration
+    calibration_times: dict[str, float]
+    calibration_source: str
+    rate_hz: float
+    skeleton: Skeleton
+
+
+def solve_stream(
+    rec: Recording,
+    config: Config,
+    skeleton: Skeleton,
+    calibration_times: Sequence[float] | None = None,
+    rate_hz: float | None = None,
+    method: str = "slerp",
+    progress: Progress | None = None,
+) -> Solved:
+    """Calibrate a recording with its pose instants and solve every frame.
+
+    Parameters
+    ----------
+    rec
+        The samples (any channel order, any row order).
+    config
+        Channel map, calibration parameters and solver parameters.
+    skeleton
+        Body geometry for the solver.
+    calibration_times
+        Override of the pose instants (see :func:`calibration_instants`).
+    rate_hz
+        Frame clock rate; default the recording's own sample rate.
+    method
+        ``slerp`` or ``hold`` (see :func:`sample_channel`).
+    progress
+        ``progress(stage, n)`` after each step (for progress bars).
+    """
+    if len(rec) == 0:
+        raise PipelineError("recording has no samples")
+    params = config.calibration
+    times, source = calibration_instants(rec, params, calibration_times)
+    streams = split_channels(rec, bone_channels(rec, config))
+    rate = float(rate_hz) if rate_hz is not None else estimate_rate_hz(streams)
+    if not (np.isfinite(rate) and 1.0 <= rate <= 2000.0):
+        raise PipelineError(f"frame rate must be within 1-2000 Hz, got {rate_hz!r}")
+    readings = {n: resample_channels(streams, np.array([t]), method)[0] for n, t in times.items()}
+    cal = calibrate(
+        readings["attention"],
+        readings["tpose"],
+        readings["attention_final"],
+        params,
+        q_bow=readings.get("bow"),
+    )
+    t_frames = frame_clock(streams, rate)
+    if progress:
+        progress("calibrate", 1)
+    q_ref_sensor = np.empty((t_frames.shape[0], N_BONES, 4))
+    for b, s in enumerate(streams):
+        q_ref_sensor[:, b] = sample_channel(s, t_frames, method)
+        if progress:
+            progress("resample", 1)
+    q_world_bone = quat.normalize(cal.apply(q_ref_sensor))
+    del q_ref_sensor
+    if progress:
+        progress("calibrate", 1)
+    poses = solve_batch(
+        skeleton, config.solver if config.solver else SolverParams(), t_frames, q_world_bone
+    )
+    if progress:
+        progress("solve", 1)
+    return Solved(poses, cal, times, source, rate, skeleton)
+
+
+# --- 5. outputs -----------------------------------------------------------------------------
+
+
+def export_files(
+    solved: Solved,
+    bvh_path: str | os.PathLike[str] | None = None,
+    csv_path: str | os.PathLike[str] | None = None,
+    units: str = "m",
+    progress: Callable[[int], None] | None = None,
+) -> list[Path]:
+    """Write the BVH and/or pose CSV of a solved stream; returns the paths written."""
+    from imumocap.io.bvh import write_bvh
+    from imumocap.io.posecsv import write_pose_csv
+
+    written = []
+    if bvh_path is not None:
+        written.append(
+            write_bvh(
+                bvh_path,
+                solved.poses,
+                solved.skeleton.rest_joints(),
+                frame_time_s=1.0 / solved.rate_hz,
+                units=units,
+                progress=progress,
+            )
+        )
+    if csv_path is not None:
+        written.append(write_pose_csv(csv_path, solved.poses))
+    return written
+
+
+def load_skeleton(path: str | os.PathLike[str] | None, config: Config) -> Skeleton:
+    """``--skeleton FILE``: a YAML mapping of body dimensions (the config's ``body`` section, at
+    the top level or under ``body:``); none: the config's body."""
+    from imumocap import config as config_mod
+    from imumocap.skeleton.model import BodyParams
+
+    if path is None:
+        return Skeleton.from_body(config.body)
+    import yaml
+
+    p = Path(path)
+    try:
+        data = yaml.safe_load(p.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise ImuMocapError(f"{p}: no such skeleton file") from None
+    except (OSError, yaml.YAMLError) as e:
+        raise ImuMocapError(f"{p}: cannot read skeleton file: {e}") from None
+    if isinstance(data, Mapping) and "body" in data:
+        data = data["body"]
+    if not isinstance(data, Mapping):
+        raise ImuMocapError(f"{p}: a skeleton file is a mapping of body dimensions (height_m: ...)")
+    body = config_mod.from_mapping(BodyParams, data, str(p))
+    return Skeleton.from_body(body)
+
+
+def write_json(path: str | os.PathLike[str], data: Any) -> Path:
+    """Write ``data`` as indented JSON (atomically)."""
+    out = Path(path)
+    tmp = out.with_name(out.name + ".tmp")
+    try:
+        tmp.write_text(json.dumps(data, indent=2, default=_jsonable) + "\n", encoding="utf-8")
+        os.replace(tmp, out)
+    except OSError as e:
+        raise ImuMocapError(f"cannot write {out}: {e.strerror or e}") from e
+    return out
+
+
+def _jsonable(obj: Any) -> Any:
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, (np.floating, np.integer)):
+        return obj.item()
+    raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
