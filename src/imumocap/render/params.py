@@ -14,3 +14,12 @@ class RenderParams:
     #: Multisample count where the context offers it (0 = off).
     samples: int = field(default=4, metadata={"min": 0, "max": 16})
     camera: Literal["third_person", "first_person", "orbit"] = "third_person"
+
+    #: Vertical field of view of every camera.
+    fov_deg: float = field(default=60.0, metadata={"min": 10.0, "max": 150.0})
+    #: Side of the square shadow map (0 = no shadows).
+    shadow_map_px: int = field(default=1024, metadata={"min": 0, "max": 8192, "unit": "px"})
+    #: Side of the square floor area around the avatar that receives its shadow.
+    shadow_extent_m: float = field(default=6.0, metadata={"min": 1.0, "max": 100.0, "unit": "m"})
+    #: Height of the HUD's body text; every other HUD size scales with it.
+    hud_font_px: int = field(default=16, metadata={"min": 6, "max": 128, "unit": "px"})

@@ -1,0 +1,326 @@
+"""GL contexts and render targets: off-screen (EGL) or a glfw window, one interface.
+
+Both targets render into their own framebuffer (multisampled where the context offers it) and
+resolve it into a plain colour framebuffer; :meth:`RenderTarget.read_pixels` reads the resolved
+image. A window then blits that image to its screen and swaps. The :class:`~imumocap.render.scene.
+Renderer` draws into either without knowing which.
+
+Only the main thread may touch a window (GLFW requires it). Window input is not handled here:
+glfw callbacks push :class:`InputEvent` values onto a queue that the app drains at the top of
+each frame with :meth:`WindowTarget.poll_events`.
+"""
+
+from __future__ import annotations
+
+import os
+from collections import deque
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from imumocap.errors import RenderError
+
+HEADLESS_HINT = "run headless instead: imumocap replay REC --headless --frames DIR"
+
+
+class RenderTarget:
+    """A GL context plus the framebuffers a frame is drawn into.
+
+    Attributes
+    ----------
+    ctx : moderngl.Context
+    size : (width, height) in pixels
+    samples : multisample count actually in use (0 = none)
+    """
+
+    def __init__(self, ctx: Any, width: int, height: int, samples: int) -> None:
+        self.ctx = ctx
+        self.requested_samples = int(samples)
+        self.samples = 0
+        self.size = (0, 0)
+        self._draw_fbo: Any = None
+        self._resolve_fbo: Any = None
+        self._owned: list[Any] = []
+        self._allocate(int(width), int(height))
+
+    # -- framebuffers ---------------------------------------------------------------------
+    def _allocate(self, width: int, height: int) -> None:
+        if width < 1 or height < 1:
+            raise RenderError(f"render target size must be positive, got {width}x{height}")
+        for obj in self._owned:
+            obj.release()
+        self._owned = []
+        ctx = self.ctx
+        colour = ctx.renderbuffer((width, height), 4)
+        depth = ctx.depth_renderbuffer((width, height))
+        self._resolve_fbo = ctx.framebuffer(color_attachments=[colour], depth_attachment=depth)
+        self._owned += [self._resolve_fbo, colour, depth]
+        self._draw_fbo = self._resolve_fbo
+        self.samples = 0
+        want = min(self.requested_samples, int(getattr(ctx, "max_samples", 0)))
+        if want > 1:
+            try:
+                ms_colour = ctx.renderbuffer((width, height), 4, samples=want)
+                ms_depth = ctx.depth_renderbuffer((width, height), samples=want)
+                ms_fbo = ctx.framebuffer(color_attachments=[ms_colour], depth_attachment=ms_depth)
+            except Exception:  # the driver refused multisampling: draw single-sampled
+                pass
+            else:
+                self._owned += [ms_fbo, ms_colour, ms_depth]
+                self._draw_fbo = ms_fbo
+                self.samples = want
+        self.size = (width, height)
+
+    def resize(self, width: int, height: int) -> None:
+        """Reallocate the framebuffers for a new size (no-op when unchanged)."""
+        if (width, height) != self.size and width > 0 and height > 0:
+            self._allocate(width, height)
+
+    @property
+    def framebuffer(self) -> Any:
+        """The framebuffer the renderer draws a frame into."""
+        return self._draw_fbo
+
+    @property
+    def aspect(self) -> float:
+        return self.size[0] / self.size[1]
+
+    def resolve(self) -> None:
+        """Finish a frame: resolve the multisampled image into the readable framebuffer."""
+        if self._draw_fbo is not self._resolve_fbo:
+            self.ctx.copy_framebuffer(self._resolve_fbo, self._draw_fbo)
+
+    # -- read back ------------------------------------------------------------------------
+    def read_pixels(self) -> NDArray[np.uint8]:
+        """The last resolved frame as ``(H, W, 3)`` uint8, top row first."""
+        w, h = self.size
+        data = self._resolve_fbo.read(components=3, alignment=1)
+        return np.frombuffer(data, dtype=np.uint8).reshape(h, w, 3)[::-1].copy()
+
+    def save_png(self, path: str | os.PathLike[str]) -> Path:
+        """Write the last resolved frame as a PNG; returns the path."""
+        from PIL import Image
+
+        out = Path(path)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        Image.fromarray(self.read_pixels(), "RGB").save(out)
+        return out
+
+    def gl_error(self) -> str:
+        """The pending GL error name ("GL_NO_ERROR" when none); reading it clears it."""
+        return str(self.ctx.error)
+
+    def release(self) -> None:
+        for obj in self._owned:
+            obj.release()
+        self._owned = []
+
+    def __enter__(self) -> RenderTarget:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.release()
+
+
+class OffscreenTarget(RenderTarget):
+    """Off-screen rendering on a standalone EGL context (no display needed)."""
+
+    def release(self) -> None:
+        super().release()
+        self.ctx.release()
+
+
+def create_offscreen(width: int, height: int, samples: int = 4) -> OffscreenTarget:
+    """An off-screen render target of ``width`` x ``height`` pixels on EGL.
+
+    Raises
+    ------
+    RenderError
+        When no OpenGL 3.3 context can be created (no EGL, no driver).
+    """
+    try:
+        import moderngl
+
+        ctx = moderngl.create_standalone_context(require=330, backend="egl")
+    except Exception as e:
+        raise RenderError(f"no off-screen OpenGL 3.3 context (EGL): {e}".splitlines()[0]) from e
+    return OffscreenTarget(ctx, width, height, samples)
+
+
+# ---------------------------------------------------------------------------------------------
+# Window
+
+
+@dataclass(frozen=True)
+class InputEvent:
+    """One window event, in the order glfw delivered it.
+
+    ``kind`` is one of ``"key"`` (``key`` name such as ``"C"``, ``"ESCAPE"``, ``"F1"``;
+    ``action`` ``"press"``, ``"repeat"`` or ``"release"``), ``"mouse_move"`` (``dx``, ``dy``
+    pixels since the previous move, ``buttons`` held as a bit mask: 1 left, 2 right, 4 middle),
+    ``"mouse_button"`` (``button`` 0/1/2, ``action``), ``"scroll"`` (``dy`` clicks, positive
+    away from the user), ``"resize"`` (framebuffer ``width``, ``height``) and ``"close"``.
+    """
+
+    kind: str
+    key: str = ""
+    action: str = ""
+    mods: int = 0
+    dx: float = 0.0
+    dy: float = 0.0
+    buttons: int = 0
+    button: int = -1
+    width: int = 0
+    height: int = 0
+
+
+def _key_name(glfw: Any, key: int) -> str:
+    if glfw.KEY_A <= key <= glfw.KEY_Z:
+        return chr(ord("A") + key - glfw.KEY_A)
+    if glfw.KEY_0 <= key <= glfw.KEY_9:
+        return chr(ord("0") + key - glfw.KEY_0)
+    if glfw.KEY_F1 <= key <= glfw.KEY_F12:
+        return f"F{key - glfw.KEY_F1 + 1}"
+    names = {
+        glfw.KEY_ESCAPE: "ESCAPE",
+        glfw.KEY_SPACE: "SPACE",
+        glfw.KEY_ENTER: "ENTER",
+        glfw.KEY_TAB: "TAB",
+        glfw.KEY_BACKSPACE: "BACKSPACE",
+        glfw.KEY_LEFT: "LEFT",
+        glfw.KEY_RIGHT: "RIGHT",
+        glfw.KEY_UP: "UP",
+        glfw.KEY_DOWN: "DOWN",
+    }
+    return names.get(key, f"KEY_{key}")
+
+
+class WindowTarget(RenderTarget):
+    """A resizable glfw window. Draw with a Renderer, then :meth:`swap_buffers`."""
+
+    def __init__(self, glfw: Any, window: Any, ctx: Any, samples: int) -> None:
+        self._glfw = glfw
+        self.window = window
+        self.events: deque[InputEvent] = deque()
+        self._cursor: tuple[float, float] | None = None
+        self._buttons = 0
+        fb_w, fb_h = glfw.get_framebuffer_size(window)
+        super().__init__(ctx, max(fb_w, 1), max(fb_h, 1), samples)
+        glfw.set_key_callback(window, self._on_key)
+        glfw.set_cursor_pos_callback(window, self._on_cursor)
+        glfw.set_mouse_button_callback(window, self._on_button)
+        glfw.set_scroll_callback(window, self._on_scroll)
+        glfw.set_framebuffer_size_callback(window, self._on_resize)
+        glfw.set_window_close_callback(window, self._on_close)
+
+    # glfw callbacks (run inside poll_events on the main thread) only enqueue.
+    def _on_key(self, _w: Any, key: int, _scancode: int, action: int, mods: int) -> None:
+        g = self._glfw
+        act = {g.PRESS: "press", g.RELEASE: "release", g.REPEAT: "repeat"}.get(action, "")
+        self.events.append(InputEvent("key", key=_key_name(g, key), action=act, mods=mods))
+
+    def _on_cursor(self, _w: Any, x: float, y: float) -> None:
+        if self._cursor is not None:
+            dx, dy = x - self._cursor[0], y - self._cursor[1]
+            self.events.append(InputEvent("mouse_move", dx=dx, dy=dy, buttons=self._buttons))
+        self._cursor = (x, y)
+
+    def _on_button(self, _w: Any, button: int, action: int, mods: int) -> None:
+        bit = {0: 1, 1: 2, 2: 4}.get(button, 0)
+        pressed = action == self._glfw.PRESS
+        self._buttons = (self._buttons | bit) if pressed else (self._buttons & ~bit)
+        act = "press" if pressed else "release"
+        self.events.append(InputEvent("mouse_button", button=button, action=act, mods=mods))
+
+    def _on_scroll(self, _w: Any, _dx: float, dy: float) -> None:
+        self.events.append(InputEvent("scroll", dy=dy))
+
+    def _on_resize(self, _w: Any, width: int, height: int) -> None:
+        self.events.append(InputEvent("resize", width=width, height=height))
+
+    def _on_close(self, _w: Any) -> None:
+        self.events.append(InputEvent("close"))
+
+    def poll_events(self) -> list[InputEvent]:
+        """Process pending window events and return them, oldest first (the queue is emptied).
+
+        A ``"resize"`` event has already reallocated the framebuffers when this returns.
+        """
+        self._glfw.poll_events()
+        out = list(self.events)
+        self.events.clear()
+        for ev in out:
+            if ev.kind == "resize":
+                self.resize(ev.width, ev.height)
+        return out
+
+    @property
+    def should_close(self) -> bool:
+        return bool(self._glfw.window_should_close(self.window))
+
+    def present(self) -> None:
+        """Copy the resolved frame to the window's back buffer (without swapping)."""
+        self.ctx.copy_framebuffer(self.ctx.screen, self._resolve_fbo)
+
+    def read_screen(self) -> NDArray[np.uint8]:
+        """The window's back buffer ``(H, W, 3)`` uint8 after :meth:`present` (for tests)."""
+        w, h = self.size
+        data = self.ctx.screen.read(viewport=(0, 0, w, h), components=3, alignment=1)
+        return np.frombuffer(data, dtype=np.uint8).reshape(h, w, 3)[::-1].copy()
+
+    def swap_buffers(self) -> None:
+        """Show the frame: present it and swap (waits for vsync when enabled)."""
+        self.present()
+        self._glfw.swap_buffers(self.window)
+
+    def release(self) -> None:
+        super().release()
+        if self.window is not None:
+            self.ctx.release()
+            self._glfw.destroy_window(self.window)
+            self.window = None
+            self._glfw.terminate()
+
+
+def create_window(
+    width: int, height: int, title: str = "imumocap", vsync: bool = True, samples: int = 4
+) -> WindowTarget:
+    """Open a resizable glfw window with an OpenGL 3.3 core context (main thread only).
+
+    Raises
+    ------
+    RenderError
+        When there is no display or no usable GL; the message names the headless alternative.
+    """
+    if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+        raise RenderError(f"no display (DISPLAY is not set); {HEADLESS_HINT}")
+    try:
+        import glfw
+        import moderngl
+    except ImportError as e:  # pragma: no cover - both are dependencies
+        raise RenderError(f"glfw or moderngl is not installed ({e}); {HEADLESS_HINT}") from e
+    if not glfw.init():
+        raise RenderError(f"cannot open the display {os.environ.get('DISPLAY')!r}; {HEADLESS_HINT}")
+    glfw.window_hint(glfw.CONTEXT_VERSION_MAJOR, 3)
+    glfw.window_hint(glfw.CONTEXT_VERSION_MINOR, 3)
+    glfw.window_hint(glfw.OPENGL_PROFILE, glfw.OPENGL_CORE_PROFILE)
+    glfw.window_hint(glfw.OPENGL_FORWARD_COMPAT, True)
+    glfw.window_hint(glfw.RESIZABLE, True)
+    # Multisampling happens in our own framebuffer, so the window's needs none.
+    glfw.window_hint(glfw.SAMPLES, 0)
+    window = glfw.create_window(int(width), int(height), title, None, None)
+    if not window:
+        glfw.terminate()
+        raise RenderError(f"cannot create an OpenGL 3.3 window; {HEADLESS_HINT}")
+    glfw.make_context_current(window)
+    glfw.swap_interval(1 if vsync else 0)
+    try:
+        ctx = moderngl.create_context(require=330)
+    except Exception as e:
+        glfw.destroy_window(window)
+        glfw.terminate()
+        raise RenderError(f"no OpenGL 3.3 in the window ({e}); {HEADLESS_HINT}") from e
+    return WindowTarget(glfw, window, ctx, samples)

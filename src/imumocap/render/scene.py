@@ -1,0 +1,529 @@
+"""The scene: the robot avatar, the room and the laser-target game's drawables.
+
+:class:`Renderer` is the whole drawing API::
+
+    target = create_offscreen(640, 360)            # or create_window(...)
+    renderer = Renderer(target, skeleton, RenderParams())
+    renderer.draw(pose, camera, game_view=None, hud_state=None)
+    image = target.read_pixels()                   # (H, W, 3) uint8
+
+Everything in here is world coordinates (Z up, +Y toward the screen); the one conversion to
+OpenGL's axes is in :mod:`imumocap.render.camera`. The renderer holds no game logic: the game
+hands it a :class:`GameView` (or any object with the same attributes) each frame.
+
+The avatar follows the paper's robot (section IV.B): each of the ten sensor-mapped bones is its
+own object, hands and feet are rigid with their parent bone (a hand continues its forearm, a foot
+points forward from the ankle and turns with the shin), and there is no head, so a first-person
+camera can sit atop the torso.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any, NamedTuple
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from imumocap.bones import BONE_INDEX, BONE_JOINTS, BONES, JOINT_INDEX
+from imumocap.errors import RenderError
+from imumocap.geometry import quat
+from imumocap.render import meshes
+from imumocap.render.camera import Camera, look_at, orthographic, to_gl
+from imumocap.render.params import RenderParams
+from imumocap.resources import data_path
+
+Array = NDArray[np.float64]
+
+#: Floats per body instance: model matrix (16), half extents + radius (4), colour + metal (4),
+#: emission, shininess and two spare (4).
+INSTANCE_FLOATS = 28
+MAX_INSTANCES = 1024
+
+# Robot palette (display-space RGB) and material (metalness, shininess).
+STEEL = (0.74, 0.76, 0.80)
+GUNMETAL = (0.28, 0.34, 0.45)
+JOINT_DARK = (0.16, 0.17, 0.20)
+ACCENT = (0.95, 0.55, 0.15)
+LAMP = (0.35, 0.95, 1.00)
+LASER_RED = (1.00, 0.18, 0.12)
+TARGET_RED = (0.92, 0.16, 0.12)
+
+SKY = (0.30, 0.34, 0.42)
+GROUND = (0.15, 0.14, 0.13)
+LIGHT = (1.35, 1.28, 1.15)
+#: Unit vector toward the sun: above, behind and right of a player facing +Y, so the avatar's
+#: shadow falls ahead of it where every camera sees it.
+LIGHT_DIR_WORLD: Array = np.array([0.30, -0.45, 1.0]) / np.linalg.norm([0.30, -0.45, 1.0])
+CLEAR_COLOUR = (0.10, 0.11, 0.13, 1.0)
+
+
+class Piece(NamedTuple):
+    """One explosion piece (the field names of ``imumocap.game.targets.Piece``)."""
+
+    position: ArrayLike
+    q_world_piece: ArrayLike
+    size: float
+
+
+@dataclass(frozen=True)
+class GameView:
+    """What the renderer draws of the laser-target game (plain data, no logic).
+
+    The attribute names are those of ``imumocap.game.targets.GameState``, so a game state can be
+    passed as it is; any object with these attributes works (missing ones take these defaults).
+    ``target_position`` is the target's centre (``target_p_world`` is accepted too), drawn while
+    ``target_alive``; ``pieces`` holds objects with ``position``, ``q_world_piece`` (w, x, y, z)
+    and ``size`` (edge length, metres); the beam from ``laser_from`` to ``laser_to`` shows while
+    ``laser_firing``. ``score`` is for the HUD, not drawn here.
+    """
+
+    target_position: ArrayLike | None = None
+    target_radius_m: float = 0.2
+    target_alive: bool = True
+    pieces: Sequence[Any] = ()
+    laser_firing: bool = False
+    laser_from: ArrayLike | None = None
+    laser_to: ArrayLike | None = None
+    score: int = 0
+
+
+@dataclass(frozen=True)
+class BodyDims:
+    """Avatar dimensions in metres (widths scale with the height)."""
+
+    height_m: float = 1.75
+    ankle_height_m: float = 0.068
+    foot_length_m: float = 0.266
+    hand_length_m: float = 0.189
+
+    @classmethod
+    def of(cls, skeleton: Any) -> BodyDims:
+        """From a skeleton-like object (``height_m`` plus optional ``ankle_height_m``,
+        ``foot_length_m``, ``hand_length_m``); missing ones follow anthropometric ratios."""
+        h = float(getattr(skeleton, "height_m", 1.75))
+        if not (0.3 < h < 3.0):
+            raise RenderError(f"skeleton height_m {h} is not a plausible body height")
+        return cls(
+            height_m=h,
+            ankle_height_m=float(getattr(skeleton, "ankle_height_m", 0.039 * h)),
+            foot_length_m=float(getattr(skeleton, "foot_length_m", 0.152 * h)),
+            hand_length_m=float(getattr(skeleton, "hand_length_m", 0.108 * h)),
+        )
+
+
+@dataclass
+class Bodies:
+    """Instance rows being assembled, with the name of the part each row draws."""
+
+    rows: list[np.ndarray] = field(default_factory=list)
+    names: list[str] = field(default_factory=list)
+
+    def add(
+        self,
+        name: str,
+        r_world: Array,
+        p_world: Array,
+        half_extent_m: ArrayLike,
+        radius_m: float,
+        colour: Sequence[float],
+        metal: float = 0.9,
+        emission: float = 0.0,
+        shininess: float = 48.0,
+    ) -> None:
+        """Add one rounded box with rotation ``r_world`` (3x3) centred at ``p_world``."""
+        model = np.eye(4)
+        model[:3, :3] = r_world
+        model[:3, 3] = p_world
+        he = np.asarray(half_extent_m, dtype=np.float64)
+        row = np.empty(INSTANCE_FLOATS)
+        row[:16] = model.T.ravel()  # column-major, as the shader's mat4 columns
+        row[16:19] = he
+        row[19] = min(radius_m, float(he.min()))
+        row[20:23] = colour
+        row[23] = metal
+        row[24:28] = (emission, shininess, 0.0, 0.0)
+        self.rows.append(row)
+        self.names.append(name)
+
+    def array(self) -> NDArray[np.float32]:
+        if not self.rows:
+            return np.zeros((0, INSTANCE_FLOATS), dtype=np.float32)
+        return np.asarray(self.rows, dtype=np.float32)
+
+
+def body_corners_world(rows: NDArray[np.floating]) -> Array:
+    """The eight box corners ``(N, 8, 3)`` of instance rows (a bound of each rounded box)."""
+    rows = np.asarray(rows, dtype=np.float64)
+    model = rows[:, :16].reshape(-1, 4, 4).transpose(0, 2, 1)
+    he = rows[:, 16:19]
+    signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], float)
+    local = signs[None, :, :] * he[:, None, :]
+    return np.einsum("nij,nkj->nki", model[:, :3, :3], local) + model[:, None, :3, 3]
+
+
+# Per-bone style: (half width x, half depth y) as fractions of the height, edge radius as a
+# fraction of the smaller half size, colour.
+_LIMB_STYLE: dict[str, tuple[float, float, float, tuple[float, float, float]]] = {
+    "upper_arm": (0.034, 0.034, 0.70, STEEL),
+    "forearm": (0.029, 0.029, 0.65, STEEL),
+    "thigh": (0.048, 0.050, 0.60, STEEL),
+    "shin": (0.039, 0.041, 0.60, STEEL),
+}
+# Joint sphere radii, fractions of the height.
+_JOINT_RADIUS = {
+    "shoulder": 0.042,
+    "elbow": 0.035,
+    "wrist": 0.028,
+    "hip": 0.052,
+    "knee": 0.045,
+    "ankle": 0.036,
+}
+
+
+def avatar_bodies(q_world_bone: Array, p_world_joint: Array, dims: BodyDims) -> Bodies:
+    """Instance rows of the robot avatar for one pose (pure numpy; see the module docstring).
+
+    Parameters
+    ----------
+    q_world_bone : ndarray (10, 4), unit quaternions (w, x, y, z), rotation from attention
+    p_world_joint : ndarray (15, 3), world metres
+    dims : body dimensions
+    """
+    h = dims.height_m
+    r_bone = quat.to_matrix(q_world_bone)  # (10, 3, 3)
+    out = Bodies()
+
+    def joint(name: str) -> Array:
+        return p_world_joint[JOINT_INDEX[name]]
+
+    def local_of(bone: str, point: Array) -> Array:
+        """A point in the bone's attention-aligned frame, origin at the bone's base."""
+        i = BONE_INDEX[bone]
+        return r_bone[i].T @ (point - joint(BONE_JOINTS[bone][0]))
+
+    def put(name: str, bone: str, centre_local: ArrayLike, he: ArrayLike, radius: float,
+            colour: Sequence[float], **material: float) -> None:  # fmt: skip
+        i = BONE_INDEX[bone]
+        base = joint(BONE_JOINTS[bone][0])
+        out.add(name, r_bone[i], base + r_bone[i] @ np.asarray(centre_local, float), he, radius,
+                colour, **material)  # fmt: skip
+
+    # Pelvis: a wide block spanning the hips, from just below the hip line up to the spine joint.
+    hips = np.array([local_of("pelvis", joint("hip_l")), local_of("pelvis", joint("hip_r"))])
+    top = float(np.linalg.norm(joint("spine") - joint("pelvis")))
+    bottom = float(hips[:, 2].min()) - 0.035 * h
+    half_x = float(np.abs(hips[:, 0]).max()) + 0.012 * h
+    put("pelvis", "pelvis", (0, 0, 0.5 * (top + bottom)), (half_x, 0.062 * h, 0.5 * (top - bottom)),
+        0.022 * h, GUNMETAL, metal=0.85)  # fmt: skip
+
+    # Torso: a chest block below the shoulders over a narrower abdomen, plus a chest lamp.
+    shoulders = np.array(
+        [local_of("torso", joint("shoulder_l")), local_of("torso", joint("shoulder_r"))]
+    )
+    length = float(np.linalg.norm(joint("neck") - joint("spine")))
+    chest_top = max(length, float(shoulders[:, 2].max()) + 0.025 * h)
+    chest_bottom = 0.30 * length
+    chest_half_x = max(float(np.abs(shoulders[:, 0]).max()) - 0.04 * h, 0.05 * h)
+    put("torso", "torso", (0, 0, 0.5 * (chest_top + chest_bottom)),
+        (chest_half_x, 0.072 * h, 0.5 * (chest_top - chest_bottom)), 0.024 * h, GUNMETAL,
+        metal=0.85)  # fmt: skip
+    put("torso", "torso", (0, 0, 0.26 * length), (0.75 * chest_half_x, 0.058 * h, 0.22 * length),
+        0.02 * h, JOINT_DARK, metal=0.7)  # fmt: skip
+    put("torso", "torso", (0, 0.072 * h, 0.5 * (chest_top + chest_bottom)),
+        (0.022 * h, 0.006 * h, 0.022 * h), 0.006 * h, LAMP, emission=0.9)  # fmt: skip
+    # Neck collar (no head: the first-person camera sits here).
+    put("torso", "torso", (0, 0, chest_top + 0.008 * h), (0.045 * h, 0.04 * h, 0.012 * h),
+        0.011 * h, JOINT_DARK, metal=0.7)  # fmt: skip
+    # Waist joint between pelvis and torso.
+    put("pelvis", "pelvis", (0, 0, top), (0.07 * h, 0.045 * h, 0.028 * h), 0.026 * h, JOINT_DARK,
+        metal=0.7)  # fmt: skip
+
+    # Limbs: rounded boxes from base to tip joint, pointing down (-Z) in attention.
+    for bone in BONES[2:]:
+        kind = bone[:-2]
+        wx, wy, rf, colour = _LIMB_STYLE[kind]
+        base, tip = (joint(j) for j in BONE_JOINTS[bone])
+        length = float(np.linalg.norm(tip - base))
+        put(bone, bone, (0, 0, -0.5 * length), (wx * h, wy * h, 0.5 * length),
+            rf * min(wx, wy) * h, colour)  # fmt: skip
+        if kind == "forearm":
+            # The hand continues the forearm (rigid), thin across the palm.
+            hl = dims.hand_length_m
+            put(bone, bone, (0, 0, -length - 0.5 * hl - 0.012 * h),
+                (0.014 * h, 0.03 * h, 0.5 * hl), 0.012 * h, ACCENT, metal=0.7)  # fmt: skip
+            if bone == "forearm_r":
+                # The wrist-mounted laser on the forearm's front.
+                put(bone, bone, (0, 0.032 * h, -0.80 * length),
+                    (0.009 * h, 0.008 * h, 0.035 * h), 0.006 * h, LASER_RED, emission=0.8)  # fmt: skip
+        if kind == "shin":
+            # The foot points forward from the ankle and turns with the shin (rigid).
+            fl, ah = dims.foot_length_m, dims.ankle_height_m
+            thick = 0.85 * ah
+            put(bone, bone, (0, 0.5 * fl - 0.22 * fl, -length - ah + 0.5 * thick),
+                (0.034 * h, 0.5 * fl, 0.5 * thick), 0.012 * h, ACCENT, metal=0.7)  # fmt: skip
+
+    # Joints as dark spheres.
+    eye3 = np.eye(3)
+    for name in JOINT_INDEX:
+        kind = name[:-2] if name.endswith(("_l", "_r")) else name
+        r = _JOINT_RADIUS.get(kind)
+        if r is None:
+            continue
+        out.add("joint_" + name, eye3, joint(name), (r * h,) * 3, r * h, JOINT_DARK, metal=0.7,
+                shininess=64.0)  # fmt: skip
+    return out
+
+
+def game_bodies(game_view: Any, out: Bodies) -> None:
+    """Append the game's drawables (target, pieces, laser) to ``out``."""
+    if game_view is None:
+        return
+    target = getattr(game_view, "target_position", None)
+    if target is None:
+        target = getattr(game_view, "target_p_world", None)
+    radius = float(getattr(game_view, "target_radius_m", 0.2))
+    if target is not None and getattr(game_view, "target_alive", True):
+        p = np.asarray(target, dtype=np.float64)
+        out.add("target", np.eye(3), p, (radius,) * 3, radius, TARGET_RED, metal=0.4,
+                emission=0.25, shininess=32.0)  # fmt: skip
+        # A bright core facing the player so the target reads as a target from behind the avatar.
+        out.add("target", np.eye(3), p + np.array([0, -0.55 * radius, 0]),
+                (0.45 * radius, 0.5 * radius, 0.45 * radius), 0.45 * radius, (1.0, 0.95, 0.85),
+                metal=0.2, emission=0.35)  # fmt: skip
+    for piece in getattr(game_view, "pieces", ()) or ():
+        he = 0.5 * float(piece.size)
+        q = quat.normalize(np.asarray(piece.q_world_piece, dtype=np.float64))
+        out.add("piece", quat.to_matrix(q), np.asarray(piece.position, dtype=np.float64),
+                (he, he, he), 0.15 * he, TARGET_RED, metal=0.5, emission=0.3)  # fmt: skip
+    if not getattr(game_view, "laser_firing", False):
+        return
+    a, b = getattr(game_view, "laser_from", None), getattr(game_view, "laser_to", None)
+    if a is not None and b is not None:
+        a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
+        d = b - a
+        length = float(np.linalg.norm(d))
+        if length > 1e-6:
+            z = d / length
+            helper = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+            x = np.cross(helper, z)
+            x /= np.linalg.norm(x)
+            r = np.stack([x, np.cross(z, x), z], axis=1)
+            beam = 0.008
+            out.add("laser", r, 0.5 * (a + b), (beam, beam, 0.5 * length), beam, LASER_RED,
+                    metal=0.0, emission=1.0)  # fmt: skip
+
+
+# ---------------------------------------------------------------------------------------------
+# GL side
+
+_INCLUDE = re.compile(r'^#include "([^"]+)"\s*$', re.MULTILINE)
+
+
+def load_shader(name: str) -> str:
+    """Source of ``shaders/<name>`` with ``#include "file"`` lines expanded (one level)."""
+    folder = data_path("shaders")
+    try:
+        text = (folder / name).read_text()
+        return _INCLUDE.sub(lambda m: (folder / m.group(1)).read_text(), text)
+    except OSError as e:
+        raise RenderError(f"cannot read shader {name} in {folder}: {e}") from e
+
+
+def _set(prog: Any, name: str, value: Any) -> None:
+    """Set a uniform if the linker kept it (unused uniforms are optimised away)."""
+    if name in prog:
+        if isinstance(value, bytes):
+            prog[name].write(value)
+        else:
+            prog[name].value = value
+
+
+def _program(ctx: Any, vert: str, frag: str) -> Any:
+    try:
+        return ctx.program(vertex_shader=load_shader(vert), fragment_shader=load_shader(frag))
+    except RenderError:
+        raise
+    except Exception as e:
+        raise RenderError(f"shader {vert}/{frag} failed to build: {e}".splitlines()[0]) from e
+
+
+class Renderer:
+    """Draws the avatar, room, game and HUD into a render target.
+
+    Parameters
+    ----------
+    target : RenderTarget from :func:`~imumocap.render.context.create_offscreen` or
+        :func:`~imumocap.render.context.create_window`
+    skeleton : any object with ``height_m`` (and optionally ``ankle_height_m``,
+        ``foot_length_m``, ``hand_length_m``), e.g. ``imumocap.skeleton.model.Skeleton``
+    params : RenderParams
+    """
+
+    def __init__(self, target: Any, skeleton: Any, params: RenderParams | None = None) -> None:
+        import moderngl
+
+        self.target = target
+        self.ctx = target.ctx
+        self.params = params or RenderParams()
+        self.dims = BodyDims.of(skeleton)
+        self.draw_calls = 0
+        ctx = self.ctx
+        self._mgl = moderngl
+
+        self.prog_bodies = _program(ctx, "bodies.vert", "bodies.frag")
+        self.prog_room = _program(ctx, "room.vert", "room.frag")
+        self.prog_shadow = _program(ctx, "shadow.vert", "shadow.frag")
+
+        box_v, box_i = meshes.rounded_box(4)
+        self.box_vbo = ctx.buffer(box_v.tobytes())
+        self.box_ibo = ctx.buffer(box_i.tobytes())
+        self.inst_vbo = ctx.buffer(reserve=MAX_INSTANCES * INSTANCE_FLOATS * 4, dynamic=True)
+        inst_names = ("i_model0", "i_model1", "i_model2", "i_model3", "i_extent")
+        self.vao_bodies = ctx.vertex_array(
+            self.prog_bodies,
+            [
+                (self.box_vbo, "3f 3f", "in_corner", "in_normal"),
+                (self.inst_vbo, "4f 4f 4f 4f 4f 4f 4f/i", *inst_names, "i_colour", "i_material"),
+            ],
+            index_buffer=self.box_ibo,
+            index_element_size=4,
+        )
+        self.vao_shadow = ctx.vertex_array(
+            self.prog_shadow,
+            [
+                (self.box_vbo, "3f 3f", "in_corner", "in_normal"),
+                (self.inst_vbo, "4f 4f 4f 4f 4f 32x/i", *inst_names),
+            ],
+            index_buffer=self.box_ibo,
+            index_element_size=4,
+        )
+        room = meshes.room()
+        self.room_vbo = ctx.buffer(room.tobytes())
+        self.vao_room = ctx.vertex_array(
+            self.prog_room,
+            [(self.room_vbo, "3f 3f 3f 1f", "in_pos", "in_normal", "in_colour", "in_grid")],
+        )
+
+        self.shadow_px = int(self.params.shadow_map_px)
+        self.shadow_tex = None
+        self.shadow_fbo = None
+        if self.shadow_px > 0:
+            self.shadow_tex = ctx.depth_texture((self.shadow_px, self.shadow_px))
+            self.shadow_tex.compare_func = "<="
+            self.shadow_tex.filter = (moderngl.LINEAR, moderngl.LINEAR)
+            self.shadow_tex.repeat_x = False
+            self.shadow_tex.repeat_y = False
+            self.shadow_fbo = ctx.framebuffer(depth_attachment=self.shadow_tex)
+
+        for prog in (self.prog_bodies, self.prog_room):
+            _set(prog, "u_light_dir_world", tuple(LIGHT_DIR_WORLD))
+            _set(prog, "u_light_colour", LIGHT)
+            _set(prog, "u_sky_colour", SKY)
+            _set(prog, "u_ground_colour", GROUND)
+            _set(prog, "u_shadow_map", 0)
+            _set(prog, "u_shadow_on", 1.0 if self.shadow_fbo is not None else 0.0)
+            _set(prog, "u_shadow_texel", 1.0 / max(self.shadow_px, 1))
+
+        from imumocap.render.hud import HudRenderer
+
+        self.hud = HudRenderer(ctx, font_px=self.params.hud_font_px)
+        self.last_bodies: Bodies | None = None
+
+    # -- per frame ------------------------------------------------------------------------
+    def light_view_projection(self, p_world_joint: Array) -> Array:
+        """Orthographic light matrix covering ``shadow_extent_m`` around the pelvis.
+
+        The square is snapped to whole shadow-map texels in light space so the shadow does not
+        shimmer as the avatar walks, and it does not depend on the limbs at all: moving one arm
+        changes only the arm's own shadow.
+        """
+        pelvis = np.asarray(p_world_joint)[JOINT_INDEX["pelvis"]]
+        centre = np.array([pelvis[0], pelvis[1], 0.8])
+        view = look_at(centre + 10.0 * LIGHT_DIR_WORLD, centre, (0.0, 1.0, 0.0))
+        half = 0.5 * float(self.params.shadow_extent_m)
+        texel = 2.0 * half / max(self.shadow_px, 1)
+        c = view @ np.append(centre, 1.0)
+        snap = np.eye(4)
+        snap[0, 3] = math.floor(c[0] / texel) * texel - c[0]
+        snap[1, 3] = math.floor(c[1] / texel) * texel - c[1]
+        return orthographic(half, half, 1.0, 25.0) @ snap @ view
+
+    def draw(
+        self,
+        pose: Any,
+        camera: Camera,
+        game_view: Any = None,
+        hud_state: Any = None,
+    ) -> None:
+        """Draw one frame into the target and resolve it (a window then calls swap_buffers).
+
+        Parameters
+        ----------
+        pose : Pose (``q_world_bone (10, 4)``, ``p_world_joint (15, 3)``)
+        camera : Camera
+        game_view : GameView-like or None
+        hud_state : hud.HudState or None
+        """
+        ctx = self.ctx
+        mgl = self._mgl
+        q = np.asarray(pose.q_world_bone, dtype=np.float64)
+        p = np.asarray(pose.p_world_joint, dtype=np.float64)
+        if q.shape != (10, 4) or p.shape != (15, 3):
+            raise RenderError(f"pose arrays have shapes {q.shape} and {p.shape}, not (10,4),(15,3)")
+        bodies = avatar_bodies(q, p, self.dims)
+        game_bodies(game_view, bodies)
+        rows = bodies.array()[:MAX_INSTANCES]
+        self.last_bodies = bodies
+        n = int(rows.shape[0])
+        self.inst_vbo.write(rows.tobytes())
+        self.draw_calls = 0
+
+        light_vp = self.light_view_projection(p)
+        width, height = self.target.size
+        view_proj = camera.view_projection(width / height)
+
+        ctx.enable(mgl.DEPTH_TEST | mgl.CULL_FACE)
+        ctx.disable(mgl.BLEND)
+        if self.shadow_fbo is not None:
+            self.shadow_fbo.use()
+            self.shadow_fbo.clear(depth=1.0)
+            _set(self.prog_shadow, "u_light_view_proj", to_gl(light_vp))
+            ctx.disable(mgl.CULL_FACE)
+            self.vao_shadow.render(instances=n)
+            self.draw_calls += 1
+            ctx.enable(mgl.CULL_FACE)
+            self.shadow_tex.use(location=0)
+
+        fbo = self.target.framebuffer
+        fbo.use()
+        fbo.clear(*CLEAR_COLOUR, depth=1.0)
+        eye = tuple(float(x) for x in camera.eye_world)
+        for prog in (self.prog_room, self.prog_bodies):
+            _set(prog, "u_view_proj", to_gl(view_proj))
+            _set(prog, "u_light_view_proj", to_gl(light_vp))
+            _set(prog, "u_eye_world", eye)
+        ctx.disable(mgl.CULL_FACE)  # walls are seen from both sides
+        self.vao_room.render()
+        ctx.enable(mgl.CULL_FACE)
+        self.vao_bodies.render(instances=n)
+        self.draw_calls += 2
+
+        if hud_state is not None:
+            ctx.disable(mgl.DEPTH_TEST | mgl.CULL_FACE)
+            self.draw_calls += self.hud.draw(hud_state, (width, height))
+        ctx.disable(mgl.DEPTH_TEST | mgl.CULL_FACE)
+        self.target.resolve()
+
+    def release(self) -> None:
+        for obj in (
+            self.vao_bodies, self.vao_shadow, self.vao_room, self.box_vbo, self.box_ibo,
+            self.inst_vbo, self.room_vbo, self.prog_bodies, self.prog_room, self.prog_shadow,
+            self.shadow_fbo, self.shadow_tex,
+        ):  # fmt: skip
+            if obj is not None:
+                obj.release()
+        self.hud.release()
