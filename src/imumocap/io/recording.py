@@ -521,7 +521,7 @@ class Recorder:
             sample_rate_hz=sample_rate_hz,
             meta=header_meta,
         )
-        head = _encode_header(self.header)
+        head = self._encode_head()
         self._flush_interval_s = float(flush_interval_s)
         self._fsync_interval_s = float(fsync_interval_s)
         self._queue: queue.SimpleQueue[Any] = queue.SimpleQueue()
@@ -625,7 +625,7 @@ class Recorder:
                     events.append(item)
                     continue
                 try:
-                    samples.append(_pack_sample(item, self.start_ns))
+                    samples.append(self._pack(item))
                 except (TypeError, ValueError, IndexError, struct.error, OverflowError):
                     self._bad += 1
             if self._error is None and (samples or events or stopping):
@@ -643,18 +643,29 @@ class Recorder:
                 break
         try:
             if self._error is None:
-                summary = {
-                    "samples": self.samples_written,
-                    "events": self.events_written,
-                    "bad_samples": self._bad,
-                    "end_t_ns": time.monotonic_ns() - self.start_ns,
-                }
-                self._write_chunk(CHUNK_END, json.dumps(summary).encode("ascii"))
+                self._write_end()
                 os.fsync(self._fh.fileno())
         except OSError as e:
             self._error = e
         finally:
             self._fh.close()
+
+    # -- format hooks (a subclass writes another format with the same threading) --------------
+
+    def _encode_head(self) -> bytes:
+        return _encode_header(self.header)
+
+    def _pack(self, sample: Sample) -> bytes:
+        return _pack_sample(sample, self.start_ns)
+
+    def _write_end(self) -> None:
+        summary = {
+            "samples": self.samples_written,
+            "events": self.events_written,
+            "bad_samples": self._bad,
+            "end_t_ns": time.monotonic_ns() - self.start_ns,
+        }
+        self._write_chunk(CHUNK_END, json.dumps(summary).encode("ascii"))
 
     def _write_chunk(self, kind: bytes, payload: bytes) -> None:
         data = encode_chunk(kind, payload)
