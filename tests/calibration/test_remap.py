@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from imumocap.calibration.remap import (
+    AxisRemap,
     axis_remap_matrix,
     axis_remap_quat,
     left_matrix,
@@ -95,3 +96,12 @@ def test_eq1_commutes_with_rotating_points():
         "nij,nj->ni", quat.to_matrix(unity_from_world_quat(q)), unity_from_world_point(p)
     )
     np.testing.assert_allclose(lhs, unity_from_world_point(quat.rotate(q, p)), atol=1e-12)
+
+
+@pytest.mark.parametrize("spec", ["+x+y+z", "+y-x+z", "+z+x+y", "-x-y+z"])
+def test_axis_remap_object_matches_the_quaternion_form(spec):
+    rng = np.random.default_rng(SEED)
+    q = quat.random(rng, (4, 10))
+    r = AxisRemap.from_spec(spec)
+    np.testing.assert_allclose(r.apply(q), remap_to_world(axis_remap_quat(spec), q), atol=1e-12)
+    assert r.is_identity == (spec == "+x+y+z")

@@ -13,18 +13,23 @@ from imumocap.calibration.calibrate import (
 )
 from imumocap.calibration.params import CalibrationParams, SmoothingParams
 from imumocap.calibration.remap import (
+    AxisRemap,
     axis_remap_quat,
     remap_to_world,
     unity_from_world_point,
     unity_from_world_quat,
 )
+from imumocap.calibration.smoothing import OneEuroRotationFilter, RotationSmoother
 from imumocap.calibration.wizard import Phase, Wizard, WizardState, schedule_from_events
 
 __all__ = [
+    "AxisRemap",
     "Calibration",
     "CalibrationParams",
     "CalibrationReport",
+    "OneEuroRotationFilter",
     "Phase",
+    "RotationSmoother",
     "SmoothingParams",
     "Wizard",
     "WizardState",

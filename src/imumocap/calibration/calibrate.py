@@ -295,7 +295,8 @@ class Calibration:
         """No correction and ``q0`` = identity: raw readings pass through unchanged."""
         ident = np.tile(quat.IDENTITY, (N_BONES, 1))
         zeros = np.zeros(N_BONES)
-        return cls(ident, ident, ident, zeros, zeros, ("none",) * N_BONES)
+        none: tuple[HeadingSource, ...] = tuple("none" for _ in range(N_BONES))
+        return cls(ident, ident, ident, zeros, zeros, none)
 
     def apply(self, q_ref_sensor: ArrayLike) -> Array:
         """Bone rotations from remapped readings: ``h q q0* h* q_import`` (Eq. 8, 2-3, 4).
@@ -348,7 +349,7 @@ class Calibration:
                 np.asarray(data["q_import"], dtype=np.float64),
                 np.asarray(data["drift_angle_rad"], dtype=np.float64),
                 np.asarray(data["turned_rad"], dtype=np.float64),
-                tuple(data["heading_source"]),
+                tuple(data["heading_source"]),  # checked in __post_init__
             )
         except (KeyError, TypeError, ValueError) as e:
             raise CalibrationError(f"not a calibration: {e}") from e

@@ -3,6 +3,7 @@ sections of the configuration). Pure data; degrees only in ``*_deg`` fields."""
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -90,7 +91,7 @@ class SmoothingParams:
         return self.per_bone.get(bone, self.method)
 
 
-def _check_bones(key: str, table: dict[str, object]) -> None:
+def _check_bones(key: str, table: Mapping[str, object]) -> None:
     unknown = [b for b in table if b not in BONES]
     if unknown:
         raise ValueError(f"{key}: unknown bone(s) {unknown}; bones are {list(BONES)}")

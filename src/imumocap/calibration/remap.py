@@ -15,6 +15,7 @@ Eq. 1 before calibration. Two conversions remain, each done once at its boundary
 from __future__ import annotations
 
 import re
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -84,8 +85,40 @@ def remap_to_world(q_M: ArrayLike, q_ref_sensor: ArrayLike) -> Array:
     Returns
     -------
     ndarray (..., 4): the same physical rotation with components in our axes.
+
+    For the per-frame path prefer :class:`AxisRemap` (one matrix product) or fold the remap
+    into :meth:`~imumocap.calibration.calibrate.Calibration.chain_matrices`.
     """
     return quat.multiply(quat.multiply(q_M, q_ref_sensor), quat.conjugate(q_M))
+
+
+@dataclass(frozen=True, eq=False)
+class AxisRemap:
+    """A device's signed axis permutation, ready for the per-frame path.
+
+    ``AxisRemap.from_spec("+y-x+z").apply(q)`` equals ``remap_to_world(axis_remap_quat(spec), q)``
+    at the cost of one small matrix product.
+    """
+
+    spec: str
+    q_M: Array = field(repr=False)
+    matrix: Array = field(repr=False)
+
+    @classmethod
+    def from_spec(cls, spec: str) -> AxisRemap:
+        q_m = axis_remap_quat(spec)
+        m = remap_matrix(q_m)
+        m.setflags(write=False)
+        q_m.setflags(write=False)
+        return cls(spec, q_m, m)
+
+    @property
+    def is_identity(self) -> bool:
+        return bool(np.array_equal(self.matrix, np.eye(4)))
+
+    def apply(self, q_ref_sensor: ArrayLike) -> Array:
+        """``M q M*`` for readings (..., 4) in the device's convention."""
+        return np.asarray(q_ref_sensor, dtype=np.float64) @ self.matrix.T
 
 
 def remap_matrix(q_M: ArrayLike) -> Array:

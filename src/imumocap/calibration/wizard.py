@@ -263,7 +263,7 @@ class Wizard:
                 self.params,
                 self._samples.get(Phase.BOW),
             )
-            weak = report.weak_bones(phase.value)  # type: ignore[arg-type]
+            weak = report.weak_bones("tpose" if phase is Phase.TPOSE else "bow")
             if weak:
                 # Never accept a bone that did not turn: say which and repeat this step.
                 self._weak, self._weak_text = weak, report.message()

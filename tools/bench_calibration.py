@@ -1,0 +1,120 @@
+"""Per-frame cost of remap + calibration, and the latency the smoothing filters add.
+
+Prints figures, then one JSON object on the last line. Run: ``python tools/bench_calibration.py``.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+
+import numpy as np
+
+from imumocap.bones import N_BONES
+from imumocap.calibration.calibrate import Calibration
+from imumocap.calibration.params import SmoothingParams
+from imumocap.calibration.remap import AxisRemap, axis_remap_quat
+from imumocap.calibration.smoothing import RotationSmoother
+from imumocap.geometry import quat
+
+RATE_HZ = 100.0
+
+
+def median_us(fn, n: int = 20_000) -> float:
+    for _ in range(500):
+        fn()
+    times = np.empty(n)
+    for i in range(n):
+        t0 = time.perf_counter_ns()
+        fn()
+        times[i] = time.perf_counter_ns() - t0
+    return float(np.median(times) / 1e3)
+
+
+def timings() -> dict[str, float]:
+    rng = np.random.default_rng(1)
+    h = quat.about_z(rng.uniform(-np.pi, np.pi, N_BONES))
+    cal = Calibration(
+        h, quat.random(rng, (N_BONES,)), np.tile(quat.IDENTITY, (N_BONES, 1)),
+        np.zeros(N_BONES), np.zeros(N_BONES), ("tpose",) * N_BONES,
+    )  # fmt: skip
+    q = quat.random(rng, (N_BONES,))
+    remap = AxisRemap.from_spec("+y-x+z")
+    q_m = np.tile(axis_remap_quat("+y-x+z"), (N_BONES, 1))
+    chain = cal.chain_matrices(q_m)
+    batch = quat.random(rng, (6000, N_BONES))
+    t0 = time.perf_counter()
+    cal.apply(batch)
+    batch_s = time.perf_counter() - t0
+    euro = RotationSmoother(SmoothingParams(method="one_euro"))
+    t = [0.0]
+
+    def euro_step():
+        t[0] += 0.01
+        euro.update(t[0], q)
+
+    return {
+        "apply_10x4_us": median_us(lambda: cal.apply(q)),
+        "remap_then_apply_us": median_us(lambda: cal.apply(remap.apply(q))),
+        "fused_chain_us": median_us(lambda: np.matmul(chain, q[..., None])[..., 0]),
+        "apply_batch_6000_frames_ms": batch_s * 1e3,
+        "one_euro_update_us": median_us(euro_step, 5000),
+    }
+
+
+def ramp_lag_ms(params: SmoothingParams, omega_rad_s: float) -> float:
+    """Steady-state lag behind a constant-rate rotation about X, in milliseconds."""
+    sm = RotationSmoother(params)
+    dt = 1.0 / RATE_HZ
+    out = q = None
+    for k in range(int(4.0 * RATE_HZ)):
+        t = k * dt
+        angle = omega_rad_s * max(0.0, t - 1.0)
+        q = np.tile(quat.from_rotvec([angle, 0.0, 0.0]), (N_BONES, 1))
+        out = sm.update(t, q)
+    return float(quat.angle_between(out[0], q[0]) / omega_rad_s * 1e3)
+
+
+def step_times_ms(params: SmoothingParams, step_deg: float = 30.0) -> tuple[float, float]:
+    """Time after a step of ``step_deg`` until the output covers 50 % and 90 % of it."""
+    sm = RotationSmoother(params)
+    dt = 1.0 / RATE_HZ
+    target = np.tile(quat.from_rotvec([np.radians(step_deg), 0.0, 0.0]), (N_BONES, 1))
+    rest = np.tile(quat.IDENTITY, (N_BONES, 1))
+    t50 = t90 = float("nan")
+    for k in range(int(4.0 * RATE_HZ)):
+        t = k * dt
+        out = sm.update(t, target if t >= 1.0 else rest)
+        frac = np.degrees(quat.angle_between(out[0], rest[0])) / step_deg
+        if t >= 1.0:
+            if np.isnan(t50) and frac >= 0.5 - 1e-9:
+                t50 = (t - 1.0) * 1e3
+            if np.isnan(t90) and frac >= 0.9 - 1e-9:
+                t90 = (t - 1.0) * 1e3
+                break
+    return t50, t90
+
+
+def latencies() -> dict[str, float]:
+    out: dict[str, float] = {}
+    for name, params in (
+        ("blend", SmoothingParams(method="blend")),
+        ("one_euro", SmoothingParams(method="one_euro")),
+    ):
+        for omega in (1.0, 3.0, 10.0):
+            out[f"{name}_ramp_lag_{omega:g}rad_s_ms"] = ramp_lag_ms(params, omega)
+        t50, t90 = step_times_ms(params)
+        out[f"{name}_step30_t50_ms"] = t50
+        out[f"{name}_step30_t90_ms"] = t90
+    return out
+
+
+def main() -> None:
+    result = {"rate_hz": RATE_HZ, **timings(), **latencies()}
+    for k, v in result.items():
+        print(f"{k:36s} {v:10.2f}")
+    print(json.dumps(result))
+
+
+if __name__ == "__main__":
+    main()
