@@ -342,7 +342,7 @@ def test_same_seed_same_game_other_seed_other_game():
     a_states, a_events = play(42)
     b_states, b_events = play(42)
     c_states, _ = play(43)
-    assert a_states == b_states and a_events == b_events
+    assert repr(a_states) == repr(b_states) and a_events == b_events  # repr: NaN == NaN
     assert sum(e.kind == "hit" for e in a_events) >= 4
     assert a_states[-1].target_position != c_states[-1].target_position
 
@@ -434,3 +434,28 @@ def test_state_is_immutable():
     s = Game(GameParams(), rng_seed=1).step(0.0, ATTENTION)
     with pytest.raises(dataclasses.FrozenInstanceError):
         s.score = 5  # type: ignore[misc]
+
+
+def test_hit_with_the_solved_skeleton():
+    """The game on poses from the foot-anchored solver: aim the right arm, hit, explode."""
+    from imumocap.skeleton.model import BodyParams, Skeleton
+    from imumocap.skeleton.solver import FootAnchoredSolver
+
+    solver = FootAnchoredSolver(Skeleton.from_body(BodyParams()))
+    game = Game(GameParams(first_spawn_s=0.0), rng_seed=4)
+    q = np.tile(quat.IDENTITY, (10, 1))
+    s = game.step(0.0, solver.step(q))
+    assert s.target_alive
+    shoulder = solver.step(q).joint("shoulder_r")
+    v_t = np.subtract(s.target_position, shoulder)
+    v_t /= np.linalg.norm(v_t)
+    q[BONE_INDEX["upper_arm_r"]] = q[BONE_INDEX["forearm_r"]] = arc(np.array([0, 0, -1.0]), v_t)
+    pose = solver.step(q)
+    s = game.step(0.1, pose)
+    assert s.hits == 1 and s.laser_firing and len(s.pieces) == 12
+    # The beam leaves the wrist and passes through the target's centre.
+    np.testing.assert_allclose(s.laser_from, pose.joint("wrist_r"), atol=1e-12)
+    beam = np.subtract(s.laser_to, s.laser_from)
+    to_target = np.subtract(game.pop_events()[-1].position, s.laser_from)
+    cos = beam @ to_target / np.linalg.norm(beam) / np.linalg.norm(to_target)
+    assert cos == pytest.approx(1.0, abs=1e-9)
