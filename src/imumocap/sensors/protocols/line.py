@@ -113,6 +113,10 @@ class LineParser:
         self._buf = bytearray()
         self._overflow = False
         self.records = 0
+        #: Same as :attr:`records` (the name the reader reads on every parser).
+        self.frames = 0
+        #: Unparsed bytes are whole lines here; the count is :attr:`skipped`.
+        self.garbage_bytes = 0
         self.skipped = 0
         self.checksum_errors = 0
         self.invalid = 0
@@ -147,6 +151,7 @@ class LineParser:
             buf.clear()
             self._overflow = True
         self.records += len(out)
+        self.frames = self.records
         return out
 
     def _line(self, raw: bytes) -> LineRecord | None:

@@ -1,0 +1,70 @@
+"""``imumocap sim``: run a simulated sensor device on a pseudo-terminal, until Ctrl-C."""
+
+from __future__ import annotations
+
+import argparse
+import threading
+
+from imumocap.errors import DeviceError
+from imumocap.sensors import simulators
+
+KINDS = ("yost-dongle", "yost-wired", "line")
+
+
+def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    p = sub.add_parser(
+        "sim",
+        help="simulate a Yost 3-Space dongle, a wired sensor or a line-protocol board on a pty",
+        description="Start a simulated device on a pseudo-terminal and print the device path "
+        "to put in the sensors.ports section of the config. Runs until Ctrl-C.",
+    )
+    p.add_argument("kind", choices=KINDS, help="device to simulate")
+    p.add_argument(
+        "--rate",
+        type=float,
+        default=None,
+        metavar="HZ",
+        help="streaming rate (Yost: default follows the host's request; line: default 100)",
+    )
+    p.add_argument("--sensors", type=int, default=10, help="sensors (dongle: 1-15; line ids)")
+    p.add_argument(
+        "--motion", default="synthetic", help="registered motion source (default: synthetic)"
+    )
+    p.add_argument("--seconds", type=float, default=None, help=argparse.SUPPRESS)
+    p.set_defaults(func=run)
+
+
+def _device(args: argparse.Namespace) -> simulators.YostDevice | simulators.LineEmitter:
+    n = 1 if args.kind == "yost-wired" else args.sensors
+    try:
+        motion = simulators.get_motion(args.motion, n)
+        if args.kind == "line":
+            return simulators.LineEmitter(n, args.rate or 100.0, motion)
+        kind = "dongle" if args.kind == "yost-dongle" else "wired"
+        return simulators.YostDevice(kind, n, motion, args.rate)
+    except ValueError as e:
+        raise DeviceError(f"sim {args.kind}: {e}") from None
+
+
+def run(args: argparse.Namespace) -> int:
+    device = _device(args)
+    with simulators.PtyServer(device) as server:
+        n = device.n
+        if args.kind == "yost-dongle":
+            ids = ", ".join(f"{i}: {13 + i}" for i in range(n))
+            port = f"      protocol: yost2\n      ids_to_channels: {{{ids}}}"
+        elif args.kind == "yost-wired":
+            port = "      protocol: yost2\n      channel: 13"
+        else:
+            ids = ", ".join(f"{i}: {13 + i}" for i in range(n))
+            port = f"      protocol: line\n      ids_to_channels: {{{ids}}}"
+        print(f"Simulated {args.kind} on {server.path}", flush=True)
+        print("Config snippet:\n  sensors:\n    source: ports\n    ports:\n"
+              f"    - url: {server.path}\n{port}", flush=True)  # fmt: skip
+        print("Press Ctrl-C to stop.", flush=True)
+        try:
+            threading.Event().wait(args.seconds)
+        except KeyboardInterrupt:
+            pass
+    print(f"Stopped; sent {sum(device.sent)} samples.")
+    return 0

@@ -1,0 +1,253 @@
+"""Finding and talking to devices: port listing, USB ids, and the 3-Space request/response link.
+
+:class:`Yost2Link` sends 3-Space Gen-2 commands over an open port and reads their replies. It is
+used by the reader thread to set a device up for streaming and by ``imumocap devices --probe``
+for the identification handshake (stop streaming, firmware, hardware, serial; on a dongle also
+the logical-id table, wireless channel and PAN id).
+"""
+
+from __future__ import annotations
+
+import struct
+import time
+from collections.abc import Iterable, Sequence
+from typing import NamedTuple
+
+import serial
+from serial.tools import list_ports
+
+from imumocap.errors import DeviceError
+from imumocap.sensors import transports
+from imumocap.sensors.protocols import yost2 as y
+
+#: USB vendor id of Yost Labs / YEI Technology.
+YOST_VID = 0x2476
+#: Gen-2 product ids.
+YOST_GEN2_PIDS: dict[int, str] = {
+    0x1000: "bootloader",
+    0x1010: "USB sensor",
+    0x1020: "wireless dongle",
+    0x1030: "wireless sensor (cable)",
+    0x1040: "embedded sensor",
+    0x1050: "data logger",
+    0x1060: "Bluetooth sensor",
+}
+#: Mask identifying Gen-3 product ids (0x3xxx).
+YOST_GEN3_MASK = 0x3000
+#: Seconds of silence that count as "the device has stopped sending" when draining.
+DRAIN_QUIET_S = 0.05
+#: Device types a Gen-2 hardware version string names (``hw[4:-8]``).
+KNOWN_TYPES = frozenset("USB USB-HH MUSB MUSB-HH USBWT USBWT-HH WL WL-HH DNG EM DL BT BTL".split())
+#: Longest wait for one reply.
+REPLY_TIMEOUT_S = 0.5
+
+
+class PortInfo(NamedTuple):
+    device: str
+    vid: int | None
+    pid: int | None
+    description: str
+    #: What we know the device to be (``"Yost 3-Space Gen-2 wireless dongle"``), else ``""``.
+    known: str
+
+
+def known_device(vid: int | None, pid: int | None) -> str:
+    """Name a known device from its USB ids, or ``""``."""
+    if vid != YOST_VID or pid is None:
+        return ""
+    if pid in YOST_GEN2_PIDS:
+        return f"Yost 3-Space Gen-2 {YOST_GEN2_PIDS[pid]}"
+    if pid & 0xF000 == YOST_GEN3_MASK:
+        return "Yost 3-Space Gen-3 device (not supported by the yost2 driver)"
+    return "Yost device (unknown product)"
+
+
+def list_serial_ports() -> list[PortInfo]:
+    """Serial ports of this machine, with USB ids and the known-device name where there is one."""
+    out = []
+    for p in sorted(list_ports.comports(), key=lambda p: p.device):
+        out.append(
+            PortInfo(p.device, p.vid, p.pid, p.description or "", known_device(p.vid, p.pid))
+        )
+    return out
+
+
+class Yost2Link:
+    """Request/response over an open 3-Space Gen-2 port (a wired sensor or a dongle).
+
+    Parameters
+    ----------
+    port : serial port object
+        Opened with a read timeout (the reader uses :data:`transports.READ_TIMEOUT_S`).
+    """
+
+    def __init__(self, port: serial.SerialBase) -> None:
+        self.port = port
+        self.wired_bits = 0
+        self.wireless_bits = 0
+
+    # raw I/O -----------------------------------------------------------------------------
+
+    def write(self, data: bytes) -> None:
+        try:
+            self.port.write(data)
+        except (serial.SerialException, OSError) as e:
+            raise DeviceError(f"write to {self.port.port} failed: {transports.one_line(e)}") from e
+
+    def read_exactly(self, n: int, timeout_s: float = REPLY_TIMEOUT_S) -> bytes:
+        end = time.monotonic() + timeout_s
+        buf = bytearray()
+        try:
+            while len(buf) < n:
+                chunk = self.port.read(n - len(buf))
+                if chunk:
+                    buf += chunk
+                elif time.monotonic() > end:
+                    raise DeviceError(
+                        f"{self.port.port}: no reply (got {len(buf)} of {n} bytes): "
+                        "is this a 3-Space Gen-2 device?"
+                    )
+        except (serial.SerialException, OSError) as e:
+            raise DeviceError(f"read from {self.port.port} failed: {transports.one_line(e)}") from e
+        return bytes(buf)
+
+    def drain(self, quiet_s: float = DRAIN_QUIET_S, max_s: float = 1.0) -> int:
+        """Read and drop bytes until the device has been quiet for ``quiet_s``; return the count."""
+        end = time.monotonic() + max_s
+        dropped = 0
+        last = time.monotonic()
+        try:
+            while time.monotonic() < end:
+                n = self.port.in_waiting
+                if n:
+                    dropped += len(self.port.read(n))
+                    last = time.monotonic()
+                elif time.monotonic() - last >= quiet_s:
+                    break
+                else:
+                    time.sleep(quiet_s / 5)
+            self.port.reset_input_buffer()
+        except (serial.SerialException, OSError) as e:
+            raise DeviceError(f"read from {self.port.port} failed: {transports.one_line(e)}") from e
+        return dropped
+
+    # commands ----------------------------------------------------------------------------
+
+    def raw(self, cmd: int, data: bytes = b"", reply_len: int | None = None) -> bytes:
+        """``F7`` command with a raw reply of ``reply_len`` bytes (default: from the table)."""
+        n = y.REPLY_LENGTHS.get(cmd, 0) if reply_len is None else reply_len
+        self.write(y.command(cmd, data))
+        return self.read_exactly(n) if n else b""
+
+    def request(self, cmd: int, data: bytes = b"", logical_id: int | None = None) -> bytes:
+        """``F9`` (or ``FA`` to ``logical_id``) command; returns the reply data.
+
+        Streamed packets that arrive in between are skipped. Raises :class:`DeviceError` when the
+        device reports failure or does not answer.
+        """
+        bits = self.wired_bits if logical_id is None else self.wireless_bits
+        if not (bits & y.HDR_ECHO and bits & y.HDR_LENGTH):
+            raise DeviceError("set a response header with echo and length before request()")
+        layout = y.HeaderLayout(bits)
+        self.write(y.command(cmd, data, logical_id=logical_id, header=True))
+        end = time.monotonic() + REPLY_TIMEOUT_S
+        while True:
+            hdr = layout.unpack(self.read_exactly(layout.size))
+            body = self.read_exactly(hdr.length or 0) if hdr.length else b""
+            if hdr.echo == y.STREAM_ECHO:
+                if time.monotonic() > end:
+                    raise DeviceError(f"{self.port.port}: no reply to command 0x{cmd:02X}")
+                continue
+            who = "" if logical_id is None else f" (logical id {logical_id})"
+            if hdr.echo != cmd:
+                raise DeviceError(
+                    f"{self.port.port}: reply to 0x{hdr.echo:02X} when 0x{cmd:02X} was sent{who}"
+                )
+            if hdr.failed:
+                raise DeviceError(f"{self.port.port}: command 0x{cmd:02X} failed{who}")
+            return body
+
+    def set_headers(self, wired_bits: int, wireless_bits: int | None = None) -> None:
+        """Set the response-header bitfields (``0xDD``, and ``0xDB`` on a dongle)."""
+        self.write(y.set_header_bitfield(wired_bits))
+        self.wired_bits = wired_bits
+        if wireless_bits is not None:
+            self.write(y.set_header_bitfield(wireless_bits, wireless=True))
+            self.wireless_bits = wireless_bits
+
+    def stop_streaming(self, logical_ids: Iterable[int] = ()) -> None:
+        """Stop the device (``F7 56``) and each given logical id (``F8 lid 56``), then flush."""
+        self.write(y.command(y.CMD_STOP_STREAMING))
+        for lid in logical_ids:
+            self.write(y.command(y.CMD_STOP_STREAMING, logical_id=lid))
+        self.drain()
+
+    def start_streaming(
+        self,
+        logical_ids: Sequence[int | None],
+        slots: Sequence[int],
+        interval_us: int,
+    ) -> list[str]:
+        """Slots ``0x50``, timing ``0x52``, start ``0x55`` for each target (``None`` = wired).
+
+        Returns warnings for logical ids that did not answer (the others still stream).
+        """
+        warnings = []
+        ok: list[int | None] = []
+        for lid in logical_ids:
+            try:
+                self.request(y.CMD_SET_STREAM_SLOTS, y.slots_data(slots), lid)
+                self.request(y.CMD_SET_STREAM_TIMING, y.timing_data(interval_us), lid)
+                ok.append(lid)
+            except DeviceError as e:
+                if lid is None:
+                    raise
+                warnings.append(f"logical id {lid}: {e}")
+        for lid in ok:
+            try:
+                self.request(y.CMD_START_STREAMING, b"", lid)
+            except DeviceError as e:
+                if lid is None:
+                    raise
+                warnings.append(f"logical id {lid}: {e}")
+        return warnings
+
+    # identification ----------------------------------------------------------------------
+
+    def identify(self) -> dict[str, object]:
+        """The probe handshake on raw ``F7`` commands; a dongle also reports its wireless setup."""
+        self.stop_streaming()
+        hw = self.raw(y.CMD_HARDWARE)
+        if y.hardware_type(hw) not in KNOWN_TYPES:
+            # A dongle's wireless sensors may still be streaming into the reply: stop them all.
+            self.stop_streaming(range(y.LOGICAL_ID_SLOTS))
+            hw = self.raw(y.CMD_HARDWARE)
+        firmware = self.raw(y.CMD_FIRMWARE).decode("ascii", "replace").rstrip("\x00 ")
+        serial_no = struct.unpack(">I", self.raw(y.CMD_SERIAL))[0]
+        kind = y.hardware_type(hw)
+        info: dict[str, object] = {
+            "firmware": firmware,
+            "hardware": hw.decode("ascii", "replace").strip(),
+            "type": kind,
+            "serial": f"{serial_no:08X}",
+        }
+        if kind == "DNG":
+            table = {}
+            for lid in range(y.LOGICAL_ID_SLOTS):
+                s = struct.unpack(">I", self.raw(y.CMD_GET_SERIAL_AT_LID, bytes((lid,))))[0]
+                if s:
+                    table[lid] = f"{s:08X}"
+            info["logical_ids"] = table
+            info["wireless_channel"] = self.raw(y.CMD_GET_WIRELESS_CHANNEL)[0]
+            info["pan_id"] = struct.unpack(">H", self.raw(y.CMD_GET_PAN_ID))[0]
+        return info
+
+
+def probe(url: str, baudrate: int = 115200) -> dict[str, object]:
+    """Open ``url`` and run the 3-Space identification handshake (see :meth:`Yost2Link.identify`)."""
+    port = transports.open_port(url, baudrate)
+    try:
+        info = Yost2Link(port).identify()
+    finally:
+        port.close()
+    return {"url": url, **info}

@@ -1,0 +1,307 @@
+"""One reader thread per port: it moves bytes; a pure protocol parser decodes them.
+
+A :class:`PortReader` owns its port, its parser and the :class:`~imumocap.sensors.buffer.ChannelWriter`
+of every channel the port feeds (a 3-Space dongle serves up to 15 channels through one port). Its
+loop is: open the port by URL, set the device up (3-Space: stop streaming, flush, response
+headers, streaming slots, timing, start), then ``read`` with a timeout, ``parser.feed(bytes)``,
+map each record's id to its channel and publish a :class:`~imumocap.sensors.sample.Sample` stamped
+with ``time.monotonic_ns()`` when its bytes were complete.
+
+A port that fails (unplugged, vanished, wedged) is closed, reported in :meth:`PortReader.status`
+(state ``"error"`` with the error text) and reopened with exponential backoff capped at
+``reconnect_max_s``; the other ports' readers never notice. :meth:`PortReader.stop` ends the
+thread cleanly (3-Space: sends stop-streaming first); the reader is also a context manager.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Callable
+from typing import NamedTuple, Protocol
+
+import numpy as np
+import serial
+
+from imumocap.errors import DeviceError
+from imumocap.geometry import quat
+from imumocap.sensors import transports
+from imumocap.sensors.buffer import ChannelWriter, LatestSampleBuffer
+from imumocap.sensors.devices import Yost2Link
+from imumocap.sensors.params import PortParams, parse_axis_remap
+from imumocap.sensors.protocols import line as line_proto
+from imumocap.sensors.protocols import yost2 as y
+from imumocap.sensors.sample import Quat
+
+#: First wait before reopening a failed port; it doubles up to ``reconnect_max_s``.
+RECONNECT_MIN_S = 0.1
+#: The byte and frame counters of :class:`PortStatus` are republished at most this often.
+STATUS_PERIOD_NS = 20_000_000
+
+
+class PortStatus(NamedTuple):
+    """What one port is doing, published as one immutable tuple by its reader thread."""
+
+    url: str
+    protocol: str
+    #: ``"connecting"``, ``"streaming"``, ``"error"`` (waiting to retry) or ``"stopped"``.
+    state: str
+    #: The last error, one line (kept while retrying, cleared once streaming again).
+    error: str = ""
+    #: Non-fatal notes from set-up, e.g. a logical id that did not answer.
+    warnings: tuple[str, ...] = ()
+    #: Successful reopens after a failure.
+    reconnects: int = 0
+    #: Failures (open or read errors) so far.
+    failures: int = 0
+    bytes_in: int = 0
+    frames: int = 0
+    garbage_bytes: int = 0
+    checksum_errors: int = 0
+    invalid: int = 0
+    #: Frames whose id maps to no channel.
+    unknown_ids: int = 0
+
+
+class _Parser(Protocol):
+    frames: int
+    garbage_bytes: int
+    checksum_errors: int
+    invalid: int
+    rejects: list  # type: ignore[type-arg]
+
+    def feed(self, data: bytes) -> list: ...  # type: ignore[type-arg]
+
+    def reset(self) -> None: ...
+
+
+def _hamilton(a: Quat, b: Quat) -> Quat:
+    aw, ax, ay, az = a
+    bw, bx, by, bz = b
+    return (
+        aw * bw - ax * bx - ay * by - az * bz,
+        aw * bx + ax * bw + ay * bz - az * by,
+        aw * by - ax * bz + ay * bw + az * bx,
+        aw * bz + ax * by - ay * bx + az * bw,
+    )
+
+
+def axis_remapper(text: str) -> Callable[[Quat], Quat] | None:
+    """The per-sample device-to-world axis change of ``axis_remap`` (``None`` for identity).
+
+    Both of the device's frames (its reference and the sensor) are re-expressed in world axes
+    ``v_world = M v_device``, so ``q -> m q m*`` with ``m`` the rotation of ``M``.
+    """
+    m_rows = parse_axis_remap(text)
+    if m_rows == ((1, 0, 0), (0, 1, 0), (0, 0, 1)):
+        return None
+    m = quat.from_matrix(np.array(m_rows, dtype=float))
+    m_q: Quat = (float(m[0]), float(m[1]), float(m[2]), float(m[3]))
+    m_conj: Quat = (m_q[0], -m_q[1], -m_q[2], -m_q[3])
+
+    def remap(q: Quat) -> Quat:
+        return _hamilton(_hamilton(m_q, q), m_conj)
+
+    return remap
+
+
+class PortReader:
+    """The reader thread of one port.
+
+    Parameters
+    ----------
+    port : PortParams
+        URL, protocol and id-to-channel map.
+    buffer : LatestSampleBuffer
+        Where samples go; the reader takes the writer of each channel the port feeds.
+    reconnect_max_s : float
+        Cap of the exponential backoff between reopen attempts.
+    """
+
+    def __init__(
+        self, port: PortParams, buffer: LatestSampleBuffer, reconnect_max_s: float = 2.0
+    ) -> None:
+        self.params = port
+        self.buffer = buffer
+        self.reconnect_max_s = reconnect_max_s
+        ids = dict(port.ids_to_channels) if port.ids_to_channels else {0: port.channel}
+        self._ids = ids
+        self._dongle = port.protocol == "yost2" and bool(port.ids_to_channels)
+        self._writers: dict[int, ChannelWriter] = {}
+        self._take_writers()
+        self._remap = axis_remapper(port.axis_remap)
+        self._stop = threading.Event()
+        self.streaming = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._status = PortStatus(port.url, port.protocol, "stopped")
+        self._port: serial.SerialBase | None = None
+
+    # control -----------------------------------------------------------------------------
+
+    def _take_writers(self) -> None:
+        if not self._writers:
+            self._writers = {ident: self.buffer.writer(ch) for ident, ch in self._ids.items()}
+
+    def start(self) -> PortReader:
+        """Start the thread (again after :meth:`stop`); returns at once."""
+        if self._thread is not None:
+            raise RuntimeError("reader already started")
+        self._take_writers()
+        self._stop.clear()
+        self._thread = threading.Thread(
+            target=self._run, name=f"reader {self.params.url}", daemon=True
+        )
+        self._thread.start()
+        return self
+
+    def stop(self, timeout_s: float = 3.0) -> None:
+        """Stop streaming, close the port, end the thread (idempotent)."""
+        self._stop.set()
+        t = self._thread
+        if t is not None and t is not threading.current_thread():
+            t.join(timeout_s)
+        self._thread = None
+        for w in self._writers.values():
+            self.buffer.release(w)
+        self._writers = {}
+
+    def __enter__(self) -> PortReader:
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+    def status(self) -> PortStatus:
+        return self._status
+
+    def _set(self, **changes: object) -> None:
+        self._status = self._status._replace(**changes)  # one reference assignment
+
+    # thread ------------------------------------------------------------------------------
+
+    def _run(self) -> None:
+        backoff = RECONNECT_MIN_S
+        failed_before = False
+        while not self._stop.is_set():
+            self._set(state="connecting")
+            port = None
+            try:
+                port = transports.open_port(self.params.url, self.params.baudrate)
+                self._port = port
+                parser, warnings = self._setup(port)
+                if failed_before:
+                    for w in self._writers.values():
+                        w.count_reconnect()
+                    self._set(reconnects=self._status.reconnects + 1)
+                self._set(state="streaming", error="", warnings=tuple(warnings))
+                self.streaming.set()
+                backoff = RECONNECT_MIN_S
+                self._pump(port, parser)
+            except (DeviceError, serial.SerialException, OSError) as e:
+                self.streaming.clear()
+                failed_before = True
+                self._set(
+                    state="error",
+                    error=transports.one_line(e),
+                    failures=self._status.failures + 1,
+                )
+            finally:
+                if port is not None:
+                    if self._stop.is_set():
+                        self._send_stop(port)
+                    try:
+                        port.close()
+                    except Exception:  # closing a vanished port may raise anything
+                        pass
+                self._port = None
+            if self._stop.wait(backoff):
+                break
+            backoff = min(backoff * 2, self.reconnect_max_s)
+        self.streaming.clear()
+        self._set(state="stopped")
+
+    def _setup(self, port: serial.SerialBase) -> tuple[_Parser, list[str]]:
+        p = self.params
+        if p.protocol == "line":
+            port.reset_input_buffer()
+            return line_proto.LineParser(csv_order=p.csv_order), []
+        link = Yost2Link(port)
+        lids = sorted(self._ids) if self._dongle else []
+        link.stop_streaming(lids)
+        bits = y.HEADER_DONGLE if self._dongle else y.HEADER_SENSOR
+        if p.header_checksum:
+            bits |= y.HDR_CHECKSUM
+        slot = y.CMD_TARED_QUAT if p.tared else y.CMD_UNTARED_QUAT
+        interval_us = round(1e6 / p.rate_hz)
+        if self._dongle:
+            link.set_headers(bits, bits)
+            warnings = link.start_streaming(lids, (slot,), interval_us)
+            if len(warnings) == len(lids):
+                raise DeviceError(f"{p.url}: no logical id answered ({warnings[0]})")
+            parser = y.StreamParser(bits, (slot,), logical_ids=lids)
+        else:
+            link.set_headers(bits)
+            warnings = link.start_streaming([None], (slot,), interval_us)
+            parser = y.StreamParser(bits, (slot,), default_logical_id=0)
+        return parser, warnings
+
+    def _send_stop(self, port: serial.SerialBase) -> None:
+        if self.params.protocol != "yost2":
+            return
+        try:
+            port.write(y.command(y.CMD_STOP_STREAMING))
+            if self._dongle:
+                for lid in sorted(self._ids):
+                    port.write(y.command(y.CMD_STOP_STREAMING, logical_id=lid))
+            port.flush()
+        except Exception:  # the port may already be gone; stopping must not fail
+            pass
+
+    def _pump(self, port: serial.SerialBase, parser: _Parser) -> None:
+        writers = self._writers
+        remap = self._remap
+        base = self._status  # counters of earlier connections; this parser's are added
+        bytes_in = 0
+        unknown = 0
+        last_publish = 0
+
+        def publish_status() -> None:
+            self._set(
+                bytes_in=base.bytes_in + bytes_in,
+                frames=base.frames + parser.frames,
+                garbage_bytes=base.garbage_bytes + parser.garbage_bytes,
+                checksum_errors=base.checksum_errors + parser.checksum_errors,
+                invalid=base.invalid + parser.invalid,
+                unknown_ids=base.unknown_ids + unknown,
+            )
+
+        try:
+            while not self._stop.is_set():
+                data = port.read(port.in_waiting or 1)
+                if not data:
+                    continue
+                t_ns = time.monotonic_ns()
+                bytes_in += len(data)
+                records = parser.feed(data)
+                for r in records:
+                    w = writers.get(r[0])  # logical id / sensor id
+                    if w is None:
+                        unknown += 1
+                        continue
+                    q = r.q_ref_sensor if remap is None else remap(r.q_ref_sensor)
+                    w.publish(
+                        q, t_ns, r.device_t_us, getattr(r, "accel", None), getattr(r, "gyro", None)
+                    )
+                for ident, reason in parser.rejects:
+                    w = writers.get(ident)
+                    if w is None:
+                        continue
+                    if reason == "checksum":
+                        w.count_checksum_error()
+                    else:
+                        w.count_invalid()
+                if t_ns - last_publish > STATUS_PERIOD_NS:
+                    last_publish = t_ns
+                    publish_status()
+        finally:
+            publish_status()

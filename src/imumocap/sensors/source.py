@@ -1,0 +1,102 @@
+"""Sample sources: what the app reads sensor samples from.
+
+The app needs only an object with a :class:`~imumocap.sensors.buffer.LatestSampleBuffer` and a
+start/stop/status life cycle, :class:`SampleSource`. :class:`PortsSource` is the one for real (or
+simulated) serial ports; the demo performer and replay provide the same interface.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping
+from typing import Any, Protocol, runtime_checkable
+
+from imumocap.bones import BONES
+from imumocap.errors import ConfigError
+from imumocap.sensors.buffer import LatestSampleBuffer
+from imumocap.sensors.params import SensorsParams
+from imumocap.sensors.reader import PortReader, PortStatus
+
+
+@runtime_checkable
+class SampleSource(Protocol):
+    """The interface the app uses for any source of samples.
+
+    ``buffer``
+        The :class:`LatestSampleBuffer` the source publishes into; the frame loop calls
+        ``buffer.snapshot()`` once per frame and a recorder may ``buffer.add_listener(...)``.
+    ``start()``
+        Begin producing samples (returns at once; threads do the work).
+    ``stop()``
+        Stop producing, release devices and threads; idempotent.
+    ``status()``
+        One immutable entry per port (or other producer) for the UI: for ports a tuple of
+        :class:`~imumocap.sensors.reader.PortStatus`.
+    """
+
+    buffer: LatestSampleBuffer
+
+    def start(self) -> Any: ...
+
+    def stop(self) -> None: ...
+
+    def status(self) -> tuple[Any, ...]: ...
+
+
+class PortsSource:
+    """Every configured port, one reader thread each, into one buffer.
+
+    Parameters
+    ----------
+    params : SensorsParams
+        The ``sensors`` config section (its ``ports``).
+    channels : mapping bone -> channel, or iterable of channels
+        ``Config.channels``; the buffer's channel order is :data:`imumocap.bones.BONES` order
+        when a mapping is given.
+    """
+
+    def __init__(self, params: SensorsParams, channels: Mapping[str, int] | Iterable[int]) -> None:
+        if isinstance(channels, Mapping):
+            order = [channels[b] for b in BONES if b in channels]
+            order += [c for b, c in channels.items() if b not in BONES]
+        else:
+            order = list(channels)
+        if not params.ports:
+            raise ConfigError(
+                "sensors.ports: no ports configured (source 'ports' needs at least one)"
+            )
+        wanted = set(order)
+        extra = []
+        for p in params.ports:
+            for ch in p.channels():
+                if ch not in wanted:
+                    extra.append(ch)
+        if extra:
+            raise ConfigError(
+                f"sensors.ports: channel(s) {sorted(extra)} are fed by a port but belong to no "
+                f"bone (channels: {sorted(wanted)})"
+            )
+        self.params = params
+        self.buffer = LatestSampleBuffer(order)
+        self.readers = [PortReader(p, self.buffer, params.reconnect_max_s) for p in params.ports]
+        self._started = False
+
+    def start(self) -> PortsSource:
+        if not self._started:
+            for r in self.readers:
+                r.start()
+            self._started = True
+        return self
+
+    def stop(self) -> None:
+        for r in self.readers:
+            r.stop()
+        self._started = False
+
+    def status(self) -> tuple[PortStatus, ...]:
+        return tuple(r.status() for r in self.readers)
+
+    def __enter__(self) -> PortsSource:
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
