@@ -368,7 +368,11 @@ class Game:
         self._events: list[GameEvent] = []
 
     def pop_events(self) -> list[GameEvent]:
-        """Events since the last call, oldest first ("spawn", "hit", "moving")."""
+        """Events since the last call, oldest first.
+
+        ``"spawn"`` when a target appears, ``"hit"`` when it is struck (play the sound here),
+        ``"moving"`` once per game, just before the spawn of the first moving target.
+        """
         out, self._events = self._events, []
         return out
 
