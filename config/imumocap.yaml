@@ -55,13 +55,23 @@ solver:
 
 sensors:
   source: demo              # demo (built-in performer, no hardware) | ports
-  stale_after_s: 0.25
+  stale_after_s: 0.25       # a channel silent this long is shown as stale
+  reconnect_max_s: 2.0      # a failed port is retried with doubling waits up to this
   ports: []
-  # Example: a Yost 3-Space dongle with ten paired sensors on logical ids 0-9.
+  # Example: a Yost 3-Space dongle with ten paired sensors on logical ids 0-9 (list devices and
+  # paired sensors with: imumocap devices --probe; try without hardware: imumocap sim yost-dongle).
   # ports:
-  #   - url: /dev/ttyACM0
-  #     protocol: yost2
+  #   - url: /dev/ttyACM0     # device path or pyserial URL (socket://, yostsim://dongle, ...)
+  #     protocol: yost2       # yost2 | line
   #     ids_to_channels: {0: 13, 1: 14, 2: 15, 3: 16, 4: 17, 5: 18, 6: 19, 7: 20, 8: 21, 9: 22}
+  #     rate_hz: 200          # streaming rate asked of each sensor
+  #     tared: false          # stream the untared quaternion (0x06); true: tared (0x00)
+  #     header_checksum: false
+  #     axis_remap: "+x+y+z"  # device axes to world axes (a rotation, e.g. "+y-x+z")
+  #   - url: /dev/ttyUSB0     # a wired sensor or a hobbyist board feeds one channel
+  #     protocol: line        # $Q lines, i2cdevlib "quat" lines or plain CSV
+  #     csv_order: xyzw       # SparkFun BNO080 prints x,y,z,w,accuracy
+  #     channel: 13
 
 game:
   straight_dot: 0.95        # paper IV.G: forearm . upper arm above this = straight arm
