@@ -16,6 +16,7 @@ The steps, each a function so tests and tools can call them on their own:
 
 from __future__ import annotations
 
+import itertools
 import json
 import os
 from collections.abc import Callable, Mapping, Sequence
@@ -129,7 +130,7 @@ def calibration_instants(
             times = {n: t0 + (k + 1) * params.countdown_s for k, n in enumerate(names)}
             source = "default schedule"
     order = [times[n] for n in names]
-    if any(b <= a for a, b in zip(order, order[1:], strict=False)):
+    if any(b <= a for a, b in itertools.pairwise(order)):
         raise PipelineError(f"calibration times must increase: {', '.join(map(str, order))}")
     lo, hi = float(np.min(rec.t_s)), float(np.max(rec.t_s))
     if order[0] < lo or order[-1] > hi:
@@ -194,7 +195,14 @@ def estimate_rate_hz(streams: Sequence[ChannelStream]) -> float:
     if not dts:
         return DEFAULT_RATE_HZ
     dt = float(np.median(dts))
-    return float(np.clip(round(1.0 / dt, 3), 1.0, 2000.0)) if dt > 0 else DEFAULT_RATE_HZ
+    if not dt > 0.0:
+        return DEFAULT_RATE_HZ
+    rate = 1.0 / dt
+    # Time-stamp jitter moves the median a little: a rate within 1 % of a whole number of hertz
+    # is taken as that number.
+    if abs(rate - round(rate)) < 0.01 * rate:
+        rate = float(round(rate))
+    return float(np.clip(rate, 1.0, 2000.0))
 
 
 def frame_clock(streams: Sequence[ChannelStream], rate_hz: float) -> Array:
@@ -370,3 +378,226 @@ def _jsonable(obj: Any) -> Any:
     if isinstance(obj, (np.floating, np.integer)):
         return obj.item()
     raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
+
+
+# --- evaluation -----------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    """What :func:`evaluate` returns: the report and the matched sequences (for plots)."""
+
+    report: dict[str, Any]
+    estimate: PoseSequence
+    truth: PoseSequence
+    solved: Solved
+
+
+def truth_sequence(truth: Any, skeleton: Skeleton, t_s: Array) -> PoseSequence:
+    """The truth motion at frame times ``t_s``: rotations by slerp, root linearly, joints by
+    forward kinematics of ``skeleton`` (Eq. 9), planted = the lower ankle."""
+    from imumocap.bones import JOINT_INDEX
+    from imumocap.eval.simulate import sample_motion, sample_positions
+    from imumocap.skeleton.solver import forward_kinematics
+
+    q = sample_motion(truth.t_s, truth.q_world_bone, t_s)
+    p_root = sample_positions(truth.t_s, truth.p_world_root, t_s)
+    p_joint = forward_kinematics(skeleton, q, p_root)
+    z_l = p_joint[:, JOINT_INDEX["ankle_l"], 2]
+    z_r = p_joint[:, JOINT_INDEX["ankle_r"], 2]
+    planted = np.where(z_r < z_l, 1, 0).astype(np.int8)
+    return PoseSequence(np.asarray(t_s, dtype=np.float64), q, p_joint, planted)
+
+
+def evaluate(
+    rec: Recording,
+    truth: Any,
+    config: Config,
+    skeleton: Skeleton,
+    calibration_times: Sequence[float] | None = None,
+    rate_hz: float | None = None,
+    method: str = "slerp",
+    progress: Progress | None = None,
+) -> Evaluation:
+    """Solve ``rec`` and score the frames that fall within ``truth``'s time span.
+
+    ``truth`` has ``t_s (T,)`` on the recording's clock, ``q_world_bone (T, 10, 4)`` and
+    ``p_world_root (T, 3)`` in the player's frame (what a perfect calibration recovers).
+    """
+    from imumocap.eval.metrics import summarize
+
+    solved = solve_stream(rec, config, skeleton, calibration_times, rate_hz, method, progress)
+    ps = solved.poses
+    t0, t1 = float(truth.t_s[0]), float(truth.t_s[-1])
+    sel = np.flatnonzero((ps.t_s >= t0 - 1e-9) & (ps.t_s <= t1 + 1e-9))
+    if sel.size < 4:
+        raise PipelineError(
+            f"the recording ({ps.t_s[0]:.2f}-{ps.t_s[-1]:.2f} s) does not cover the truth motion "
+            f"({t0:.2f}-{t1:.2f} s)"
+        )
+    est = PoseSequence(ps.t_s[sel], ps.q_world_bone[sel], ps.p_world_joint[sel], ps.planted[sel])
+    true_seq = truth_sequence(truth, skeleton, est.t_s)
+    report = summarize(est, true_seq, fps=solved.rate_hz, game=config.game)
+    report["calibration"] = {
+        "times_s": solved.calibration_times,
+        "source": solved.calibration_source,
+        "heading_source": list(solved.calibration.heading_source),
+        "drift_angle_deg": np.degrees(solved.calibration.drift_angle_rad).tolist(),
+    }
+    report["truth_span_s"] = [t0, t1]
+    if progress:
+        progress("evaluate", 1)
+    return Evaluation(report, est, true_seq, solved)
+
+
+def plot_errors(ev: Evaluation, path: str | os.PathLike[str], title: str = "") -> Path:
+    """A PNG of orientation error per bone and joint position error over time (matplotlib)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from imumocap.eval.metrics import joint_position_error_m, orientation_error_deg
+
+    t = ev.estimate.t_s - ev.estimate.t_s[0]
+    ori = orientation_error_deg(ev.estimate.q_world_bone, ev.truth.q_world_bone)
+    jpe = 100.0 * joint_position_error_m(ev.estimate.p_world_joint, ev.truth.p_world_joint)
+    fig, (ax0, ax1) = plt.subplots(2, 1, figsize=(10, 6.5), sharex=True)
+    for i, b in enumerate(BONES):
+        ax0.plot(t, ori[:, i], lw=0.9, label=b)
+    ax0.plot(t, ori.mean(axis=1), color="k", lw=2.0, label="mean")
+    ax0.set_ylabel("bone orientation error (deg)")
+    ax0.legend(ncol=6, fontsize=7, loc="upper right")
+    ax0.grid(alpha=0.3)
+    ax1.plot(t, jpe[:, 1:].mean(axis=1), color="C0", lw=1.5, label="mean joint (root aligned)")
+    ax1.plot(t, jpe[:, 1:].max(axis=1), color="C3", lw=0.8, label="worst joint")
+    ax1.set_ylabel("joint position error (cm)")
+    ax1.set_xlabel("time since the truth motion starts (s)")
+    ax1.legend(fontsize=8, loc="upper right")
+    ax1.grid(alpha=0.3)
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    out = Path(path)
+    try:
+        fig.savefig(out, dpi=100)
+    except OSError as e:
+        raise ImuMocapError(f"cannot write plot {out}: {e.strerror or e}") from e
+    finally:
+        plt.close(fig)
+    return out
+
+
+# --- motions and simulation side files ------------------------------------------------------
+
+#: Suffix of the side file ``imumocap simulate`` writes next to its output.
+TRUTH_SUFFIX = ".truth.json"
+
+
+@dataclass(frozen=True)
+class TruthSource:
+    """A loaded truth motion and the skeleton with its proportions."""
+
+    motion: Any
+    skeleton: Skeleton
+    name: str
+
+
+def load_motion(spec: str, loop_n: int = 1) -> TruthSource:
+    """``MOTION`` of the commands: a shipped clip name (walk, run, kick, punch, jump), a DeepMimic
+    clip path, or a BVH written with our bone names; ``loop_n`` repeats a cyclic clip."""
+    from imumocap.motion import deepmimic
+
+    if not isinstance(loop_n, int) or loop_n < 1:
+        raise PipelineError(f"--loop must be a positive whole number, got {loop_n!r}")
+    p = Path(spec)
+    if p.suffix.lower() == ".bvh":
+        from imumocap.io.bvh import read_bvh_motion
+
+        motion, skeleton = read_bvh_motion(p)
+        if loop_n > 1:
+            raise PipelineError("--loop works on cyclic DeepMimic clips, not on BVH files")
+        return TruthSource(motion, skeleton, p.stem)
+    if spec in deepmimic.SHIPPED_CLIPS and not p.exists():
+        path = deepmimic.shipped_clip(spec)
+    elif p.exists():
+        path = p
+    else:
+        raise PipelineError(
+            f"motion {spec!r}: no such file and not a shipped clip "
+            f"({', '.join(deepmimic.SHIPPED_CLIPS)})"
+        )
+    motion = deepmimic.load_deepmimic(path)
+    if loop_n > 1:
+        motion = deepmimic.loop(motion, loop_n)
+    return TruthSource(motion, deepmimic.skeleton_from_rig(), motion.name or p.stem)
+
+
+def truth_side_file(rec_path: str | os.PathLike[str]) -> Path:
+    return Path(str(rec_path) + TRUTH_SUFFIX)
+
+
+def read_truth_side_file(rec_path: str | os.PathLike[str]) -> dict[str, Any] | None:
+    """The side file of a simulated recording, or ``None`` when there is none."""
+    p = truth_side_file(rec_path)
+    if not p.exists():
+        return None
+    try:
+        data = json.loads(p.read_text(encoding="utf-8"))
+    except (OSError, json.JSONDecodeError) as e:
+        raise PipelineError(f"{p}: unreadable truth side file: {e}") from None
+    if not isinstance(data, dict) or "motion_start_s" not in data:
+        raise PipelineError(f"{p}: not a truth side file (no motion_start_s)")
+    return data
+
+
+def default_motion_start_s(rec: Recording, params: CalibrationParams) -> float:
+    """Where the default simulation puts the motion: the last pose instant plus the default
+    reaction and transition times of :class:`~imumocap.eval.simulate.ErrorModel`."""
+    from imumocap.eval.simulate import ErrorModel
+
+    times, _ = calibration_instants(rec, params)
+    m = ErrorModel()
+    return max(times.values()) + m.react_s + m.transition_s
+
+
+def shifted_truth(motion: Any, start_s: float) -> Any:
+    """``motion`` with its clock moved so that its first frame is at ``start_s``."""
+    from imumocap.eval.simulate import TruthMotion
+
+    t = np.asarray(motion.t_s, dtype=np.float64)
+    return TruthMotion(t - t[0] + float(start_s), motion.q_world_bone, motion.p_world_root)
+
+
+# --- the commands' jobs (top-level functions, so worker processes can run them) -------------
+
+
+def run_jobs(
+    fn: Callable[[Any], Any], jobs: Sequence[Any], n_workers: int, label: str
+) -> list[Any]:
+    """Run ``fn`` on each job, in worker processes when there is more than one job and worker.
+
+    A progress bar counts finished jobs (tqdm; hidden when stderr is not a terminal).
+    """
+    from tqdm import tqdm
+
+    workers = n_workers if n_workers > 0 else (os.cpu_count() or 1)
+    if len(jobs) <= 1 or workers == 1:
+        return [fn(j) for j in jobs]
+    from concurrent.futures import ProcessPoolExecutor
+
+    results: list[Any] = [None] * len(jobs)
+    with ProcessPoolExecutor(max_workers=min(workers, len(jobs))) as pool:
+        futures = {pool.submit(fn, j): i for i, j in enumerate(jobs)}
+        from concurrent.futures import as_completed
+
+        for fut in tqdm(as_completed(futures), total=len(jobs), desc=label, disable=None):
+            results[futures[fut]] = fut.result()
+    return results
+
+
+def stage_bar(desc: str, total: int, enabled: bool) -> Any:
+    """A tqdm bar for the stages of one file (hidden when stderr is not a terminal)."""
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc=desc, unit="step", disable=None if enabled else True)

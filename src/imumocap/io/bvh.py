@@ -27,14 +27,18 @@ import os
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from imumocap.bones import BONE_INDEX, JOINT_INDEX, N_BONES, N_JOINTS
-from imumocap.errors import ImuMocapError
+from imumocap.errors import ImuMocapError, ParseError
 from imumocap.geometry import quat
 from imumocap.skeleton.pose import PoseSequence
+
+if TYPE_CHECKING:
+    from imumocap.skeleton.model import Skeleton
 
 Array = NDArray[np.float64]
 
@@ -335,4 +339,117 @@ def forward_kinematics(
 JOINT_OF: dict[str, str] = {
     **{bj.name: bj.base for bj in HIERARCHY},
     **{bj.name + "_end": bj.end for bj in HIERARCHY if bj.end is not None},
+}
+
+
+@dataclass(frozen=True)
+class BvhMotion:
+    """A motion read from a BVH with our bone names: ``t_s (T,)``, ``q_world_bone (T, 10, 4)``
+    (rotation away from the file's rest pose, world frame), ``p_world_root (T, 3)`` metres."""
+
+    t_s: Array
+    q_world_bone: Array
+    p_world_root: Array
+    name: str
+    loop: bool = False
+
+
+def read_bvh_motion(path: str | os.PathLike[str]) -> tuple[BvhMotion, Skeleton]:
+    """Read a BVH that uses our joint names (as :func:`write_bvh` writes) with bvhio.
+
+    The file's rest pose must be attention (every rotation zero); centimetre files are
+    recognised by their size (a thigh longer than 3 units) and scaled to metres. Returns the
+    motion in our world frame and a :class:`Skeleton` with the file's proportions.
+    """
+    import bvhio
+
+    from imumocap.skeleton.model import BodyParams, Skeleton
+
+    p = Path(path)
+    if not p.exists():
+        raise ImuMocapError(f"{p}: no such BVH file")
+    try:
+        container = bvhio.readAsBvh(str(p))
+        root = bvhio.readAsHierarchy(str(p))
+    except Exception as e:  # bvhio raises bare exceptions on malformed files
+        raise ParseError(f"{p}: not a readable BVH file: {e}") from e
+    joints = {j.Name: j for j, _, _ in root.layout()}
+    missing = [bj.name for bj in HIERARCHY if bj.bone is not None and bj.name not in joints]
+    if missing:
+        raise ParseError(f"{p}: BVH lacks our joints {', '.join(missing)}")
+    ends = {
+        bj.Name: np.array(bj.EndSite) for bj, _, _ in container.Root.layout() if not bj.Children
+    }
+    n = int(container.FrameCount)
+    if n < 1:
+        raise ParseError(f"{p}: BVH has no frames")
+    dt = float(container.FrameTime)
+
+    def q_np(q: Any) -> Array:
+        return np.array([q.w, q.x, q.y, q.z], dtype=np.float64)
+
+    root.loadRestPose()
+    rest_rot = {name: q_np(j.RotationWorld) for name, j in joints.items()}
+    rest_pos = {name: np.array(j.PositionWorld, dtype=np.float64) for name, j in joints.items()}
+    for name, off in ends.items():
+        # In the rest pose every BVH rotation is zero: an End Site is its joint plus its OFFSET.
+        rest_pos[name + "_end"] = rest_pos[name] + off
+    bones = [bj for bj in HIERARCHY if bj.bone is not None]
+    q_bvh = np.empty((n, N_BONES, 4))
+    p_root = np.empty((n, 3))
+    for f in range(n):
+        root.loadPose(f)
+        for bj in bones:
+            q_bvh[f, BONE_INDEX[str(bj.bone)]] = quat.multiply(
+                q_np(joints[bj.name].RotationWorld), quat.conjugate(rest_rot[bj.name])
+            )
+        p_root[f] = np.array(joints["pelvis"].PositionWorld)
+    q_bvh = quat.normalize(q_bvh)
+    q_world = quat.multiply(quat.multiply(quat.conjugate(Q_BVH_WORLD), q_bvh), Q_BVH_WORLD)
+    # Rest points in world axes (M is orthogonal: its inverse is its transpose).
+    rest_w = {k: M_BVH_WORLD.T @ v for k, v in rest_pos.items()}
+    thigh = np.linalg.norm(rest_w["shin_l"] - rest_w["thigh_l"])
+    scale = 0.01 if thigh > 3.0 else 1.0
+    rest_w = {k: v * scale for k, v in rest_w.items()}
+    p_world_root = (p_root @ M_BVH_WORLD) * scale
+    tip = {
+        "pelvis": rest_w["torso"],
+        "torso": rest_w["neck"],
+        "upper_arm_l": rest_w["forearm_l"],
+        "upper_arm_r": rest_w["forearm_r"],
+        "forearm_l": rest_w.get("forearm_l_end"),
+        "forearm_r": rest_w.get("forearm_r_end"),
+        "thigh_l": rest_w["shin_l"],
+        "thigh_r": rest_w["shin_r"],
+        "shin_l": rest_w.get("shin_l_end"),
+        "shin_r": rest_w.get("shin_r_end"),
+    }
+    if any(v is None for v in tip.values()):
+        raise ParseError(f"{p}: BVH forearms and shins must end in End Sites (hands, feet)")
+    lengths = {b: tip[b] - rest_w[b] for b in tip}
+    attach = {
+        b: rest_w[b] - rest_w[str(PARENT_OF[b])]
+        for b in ("upper_arm_l", "upper_arm_r", "thigh_l", "thigh_r")
+    }
+    body = BodyParams().lengths()
+    ankle_h = body["ankle_height_m"]
+    height = float(rest_w["neck"][2] - rest_w["shin_l_end"][2] + ankle_h) * 1.1
+    skeleton = Skeleton.from_parts(
+        lengths,
+        attach,
+        height_m=height,
+        ankle_height_m=ankle_h,
+        foot_length_m=body["foot_length_m"],
+        hand_length_m=body["hand_length_m"],
+    )
+    motion = BvhMotion(np.arange(n) * dt, quat.canonical(q_world), p_world_root, p.stem)
+    return motion, skeleton
+
+
+#: Parent bone of the bones that attach away from their parent's tip.
+PARENT_OF: dict[str, str] = {
+    "upper_arm_l": "torso",
+    "upper_arm_r": "torso",
+    "thigh_l": "pelvis",
+    "thigh_r": "pelvis",
 }

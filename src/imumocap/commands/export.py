@@ -1,0 +1,173 @@
+"""``imumocap export``: recordings to BVH (Blender and friends) and pose CSV, headless.
+
+Each recording is calibrated with the poses it holds (its wizard events, ``--calibration-times``,
+or the default 4/8/12 s schedule from the first sample), every channel is resampled onto one
+frame clock, the foot-anchored solver places the bones, and the frames are written. Several
+recordings are exported in parallel (``--jobs``); ``--bvh`` and ``--csv`` then name directories.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+from imumocap import config as config_mod
+from imumocap.errors import ImuMocapError
+from imumocap.eval import pipeline
+
+
+def add_solve_options(p: argparse.ArgumentParser) -> None:
+    """Options shared by export and eval."""
+    p.add_argument(
+        "--calibration-times",
+        metavar="A,T,A2",
+        help="seconds at which attention, T-pose and attention again were held "
+        "(four values with use_bow: A,T,BOW,A2); default: the recording's events or "
+        "the 4/8/12 s schedule from the first sample",
+    )
+    p.add_argument(
+        "--rate",
+        type=float,
+        metavar="HZ",
+        help="frame rate of the output (default: the recording's sample rate)",
+    )
+    p.add_argument(
+        "--resample",
+        choices=pipeline.RESAMPLE_METHODS,
+        default="slerp",
+        help="per-channel resampling onto the frame clock (default slerp)",
+    )
+    p.add_argument("--config", help="configuration file (channels, calibration, solver, body)")
+    p.add_argument(
+        "--jobs",
+        type=int,
+        default=0,
+        metavar="N",
+        help="worker processes for several files (default 0: every core)",
+    )
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+
+
+def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    p = sub.add_parser(
+        "export",
+        help="export recordings to BVH and/or pose CSV",
+        description=__doc__.split("\n\n", 1)[1] if __doc__ else None,
+    )
+    p.add_argument(
+        "recordings",
+        nargs="+",
+        metavar="REC",
+        help="native recording (.imurec) or CSV stream (t_s,channel,qw,qx,qy,qz)",
+    )
+    p.add_argument("--bvh", metavar="OUT.bvh", help="BVH output (a directory for several REC)")
+    p.add_argument("--csv", metavar="OUT.csv", help="pose CSV output (a directory for several)")
+    p.add_argument(
+        "--skeleton",
+        metavar="FILE",
+        help="YAML body dimensions (height_m, segment lengths); default: config body",
+    )
+    p.add_argument("--units", choices=("m", "cm"), default="m", help="BVH units (default m)")
+    add_solve_options(p)
+    p.set_defaults(func=run)
+
+
+@dataclass(frozen=True)
+class ExportJob:
+    rec: str
+    bvh: str | None
+    csv: str | None
+    config: str | None
+    skeleton: str | None
+    calibration_times: tuple[float, ...] | None
+    rate_hz: float | None
+    method: str
+    units: str
+    bars: bool
+
+
+def export_one(job: ExportJob) -> dict[str, object]:
+    """Export one recording (a worker process runs this)."""
+    cfg = config_mod.load(job.config)
+    skeleton = pipeline.load_skeleton(job.skeleton, cfg)
+    rec = pipeline.load_stream(job.rec)
+    bar = pipeline.stage_bar(Path(job.rec).name, 13, job.bars)
+    try:
+        solved = pipeline.solve_stream(
+            rec,
+            cfg,
+            skeleton,
+            job.calibration_times,
+            job.rate_hz,
+            job.method,
+            progress=lambda _stage, k: bar.update(k),
+        )
+    finally:
+        bar.close()
+    frames = len(solved.poses)
+    wbar = pipeline.stage_bar("write BVH", frames, job.bars and job.bvh is not None)
+    try:
+        written = pipeline.export_files(solved, job.bvh, job.csv, job.units, wbar.update)
+    finally:
+        wbar.close()
+    return {
+        "recording": job.rec,
+        "frames": frames,
+        "rate_hz": solved.rate_hz,
+        "calibration": solved.calibration_source,
+        "written": [str(w) for w in written],
+    }
+
+
+def _outputs(recs: list[str], target: str | None, suffix: str) -> list[str | None]:
+    if target is None:
+        return [None] * len(recs)
+    t = Path(target)
+    if len(recs) == 1 and not t.is_dir():
+        if not t.parent.exists():
+            raise ImuMocapError(f"{t.parent}: no such directory")
+        return [str(t)]
+    t.mkdir(parents=True, exist_ok=True)
+    stems = [Path(r).stem for r in recs]
+    if len(set(stems)) != len(stems):
+        raise ImuMocapError("several recordings share a file name; export them separately")
+    return [str(t / (s + suffix)) for s in stems]
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.bvh is None and args.csv is None:
+        raise ImuMocapError("nothing to write: give --bvh OUT.bvh and/or --csv OUT.csv")
+    config_mod.load(args.config)  # fail early, in this process, on a bad config
+    times = tuple(pipeline.parse_times(args.calibration_times)) if args.calibration_times else None
+    for r in args.recordings:
+        if not Path(r).is_file():
+            raise ImuMocapError(f"{r}: no such recording")
+    bvhs = _outputs(args.recordings, args.bvh, ".bvh")
+    csvs = _outputs(args.recordings, args.csv, ".csv")
+    single = len(args.recordings) == 1
+    jobs = [
+        ExportJob(
+            r,
+            b,
+            c,
+            args.config,
+            args.skeleton,
+            times,
+            args.rate,
+            args.resample,
+            args.units,
+            bars=single and not args.quiet,
+        )
+        for r, b, c in zip(args.recordings, bvhs, csvs, strict=True)
+    ]
+    results = pipeline.run_jobs(export_one, jobs, args.jobs, "export")
+    for res in results:
+        outs = ", ".join(res["written"])  # type: ignore[arg-type]
+        print(
+            f"{res['recording']}: {res['frames']} frames at {res['rate_hz']:g} Hz "
+            f"(calibration: {res['calibration']}) -> {outs}",
+            file=sys.stdout,
+        )
+    return 0

@@ -1,0 +1,118 @@
+"""``imumocap simulate``: a ground-truth motion through the sensor error model, to a recording.
+
+Writes ``OUT`` (a CSV stream ``t_s,channel,qw,qx,qy,qz`` or, for ``.imurec``, a native recording
+with the wizard's events) and ``OUT.truth.json`` beside it: the motion, where it starts on the
+recording's clock, the error model and every random draw, which ``imumocap eval`` reads.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import typing
+from pathlib import Path
+
+from imumocap import config as config_mod
+from imumocap.errors import ImuMocapError
+from imumocap.eval import pipeline
+from imumocap.eval.simulate import ErrorModel, simulate
+
+
+def _option(name: str) -> str:
+    return "--" + name.replace("_", "-")
+
+
+def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    p = sub.add_parser(
+        "simulate",
+        help="simulate a ten-sensor recording of a motion (calibration poses first)",
+        description="Drive a ground-truth motion through the sensor error model (random "
+        "headings, mounting, noise, drift, jitter, dropouts, a player off square, imperfect "
+        "calibration poses) and write the streams a suit would report.",
+    )
+    p.add_argument(
+        "motion",
+        help="shipped clip (walk, run, kick, punch, jump), DeepMimic clip "
+        "path, or a BVH with imumocap's bone names",
+    )
+    p.add_argument("--out", required=True, help="output: .csv (CSV stream) or .imurec")
+    p.add_argument("--loop", type=int, default=1, help="repeat a cyclic clip N times")
+    p.add_argument(
+        "--errors-off",
+        action="store_true",
+        help="start from every error source off (then switch single ones on)",
+    )
+    p.add_argument("--config", help="configuration file (channels, calibration poses)")
+    p.add_argument("--overwrite", action="store_true", help="replace OUT if it exists")
+    hints = typing.get_type_hints(ErrorModel)
+    for f in dataclasses.fields(ErrorModel):
+        unit = f.metadata.get("unit", "")
+        if hints[f.name] is bool:
+            p.add_argument(
+                _option(f.name),
+                dest=f.name,
+                action=argparse.BooleanOptionalAction,
+                default=None,
+                help=f"(default {f.default})",
+            )
+        else:
+            kind = int if hints[f.name] is int else float
+            lo, hi = f.metadata.get("min"), f.metadata.get("max")
+            rng = f", {lo}-{hi}" if lo is not None else ""
+            p.add_argument(
+                _option(f.name),
+                dest=f.name,
+                type=kind,
+                default=None,
+                metavar=unit.upper() or "X",
+                help=f"(default {f.default}{rng})",
+            )
+    p.set_defaults(func=run)
+
+
+def model_from_args(args: argparse.Namespace) -> ErrorModel:
+    base = ErrorModel.off() if args.errors_off else ErrorModel()
+    over = {
+        f.name: getattr(args, f.name)
+        for f in dataclasses.fields(ErrorModel)
+        if getattr(args, f.name, None) is not None
+    }
+    return dataclasses.replace(base, **over)
+
+
+def run(args: argparse.Namespace) -> int:
+    from imumocap.io.csvstream import write_csv_stream
+    from imumocap.io.recording import write_recording
+
+    cfg = config_mod.load(args.config)
+    out = Path(args.out)
+    if out.exists() and not args.overwrite:
+        raise ImuMocapError(f"{out} exists (use --overwrite to replace it)")
+    if not out.parent.exists():
+        raise ImuMocapError(f"{out.parent}: no such directory")
+    model = model_from_args(args)
+    truth = pipeline.load_motion(args.motion, args.loop)
+    sim = simulate(truth.motion, model, cfg.calibration, cfg.channels)
+    rec = sim.to_recording(cfg.channels)
+    if out.suffix.lower() == ".imurec":
+        write_recording(rec, out, overwrite=True)
+    else:
+        write_csv_stream(rec, out, overwrite=True)
+    side = pipeline.write_json(
+        pipeline.truth_side_file(out),
+        {
+            "motion": args.motion,
+            "loop": args.loop,
+            "motion_start_s": sim.motion_start_s,
+            "motion_duration_s": float(sim.truth.t_s[-1] - sim.truth.t_s[0]),
+            "calibration_times_s": list(sim.calibration_times()),
+            "error_model": dataclasses.asdict(model),
+            "draws": sim.draws,
+        },
+    )
+    n_ch = len(set(sim.channel.tolist()))
+    print(
+        f"wrote {out}: {len(sim.t_s)} samples on {n_ch} channels, "
+        f"{float(sim.t_s[-1]):.2f} s; motion from {sim.motion_start_s:.2f} s; truth in {side}"
+    )
+    return 0
