@@ -23,9 +23,11 @@ body:
 calibration:
   countdown_s: 4.0          # paper IV.E: 4 s countdowns
   use_bow: false            # add a forward bow so the pelvis gets its own heading
-  min_rotation_deg: 10.0    # a bone that turned less than this between poses is reported
+  min_rotation_deg: 10.0    # a bone that turned less than this between poses is named and the
+                            # pose repeated; also the least intended swing a bone calibrates from
   # Each bone's intended rotation from attention into the modified T-pose, as a rotation vector
-  # in the world frame (X right, Y toward the screen, Z up), degrees.
+  # in the world frame (X right, Y toward the screen, Z up), degrees. Each bone's heading sign
+  # follows from these (left and right limbs turn opposite ways); see docs/calibration.md.
   tpose_rotvec_deg:
     pelvis: [0.0, 0.0, 0.0]
     torso: [0.0, -15.0, 0.0]        # leaning 15 degrees to the player's left
@@ -41,13 +43,13 @@ calibration:
     pelvis: [-30.0, 0.0, 0.0]       # bend about 30 degrees at the hips
     torso: [-30.0, 0.0, 0.0]
 
-smoothing:
+smoothing:                  # off by default; added lag at 100 Hz in docs/calibration.md
   method: none              # none | blend (paper V) | one_euro
-  blend_alpha: 0.5
-  min_cutoff_hz: 1.0
-  beta: 0.3
-  d_cutoff_hz: 1.0
-  per_bone: {}
+  blend_alpha: 0.5          # weight of the new rotation (blend): 0.5 lags 1 frame
+  min_cutoff_hz: 1.0        # one_euro: cut-off at rest (lower: less jitter, more lag)
+  beta: 0.3                 # one_euro: cut-off rise per rad/s of speed (higher: less lag moving)
+  d_cutoff_hz: 1.0          # one_euro: cut-off of the speed estimate
+  per_bone: {}              # e.g. {forearm_r: one_euro}
 
 solver:
   planted_epsilon_m: 0.0005 # paper IV.F.2: 0.0005 units

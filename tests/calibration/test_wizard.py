@@ -148,7 +148,7 @@ def test_weak_bone_is_named_and_the_tpose_is_repeated():
     assert s.phase is Phase.TPOSE and s.attempt == 2
     assert s.weak_bones == ("forearm_r",)
     assert any("forearm_r (0.0 deg)" in w for w in s.warnings)
-    assert "forearm_r" in s.instruction and s.calibration is None
+    assert s.instruction.startswith("Once more") and s.calibration is None
     s = run(wiz, player, 8.01, 17.0, truth=lazy_forearm)
     assert s.tracking and s.weak_bones == () and s.warnings == ()
     samples = [e[1] for e in wiz.pop_events() if e[0] == "sample"]
@@ -171,7 +171,8 @@ def test_missing_sensors_delay_the_sample_and_are_named():
     s = run(wiz, player, 0.0, 4.2, valid=shin_gone)
     assert s.phase is Phase.ATTENTION and s.seconds_left == 0.0
     assert s.missing_bones == ("shin_l",)
-    assert "Waiting for sensors: shin_l" in s.instruction
+    assert "Waiting for sensors: shin_l" in s.warnings
+    assert "waiting for sensors" in s.instruction
     assert not [e for e in wiz.pop_events() if e[0] == "sample"]
     s = run(wiz, player, 4.21, 4.6, valid=shin_gone)
     assert s.phase is Phase.TPOSE and s.missing_bones == ()

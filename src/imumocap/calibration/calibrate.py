@@ -191,8 +191,9 @@ class CalibrationReport:
                     f"did not rotate between attention and {POSE_TEXT[pose]}: " + ", ".join(items)
                 )
         return (
-            "; ".join(parts)
-            + f" (need at least {self.min_rotation_deg:g} deg: check the straps and hold the pose)"
+            "These bones "
+            + "; ".join(parts)
+            + f" (need at least {self.min_rotation_deg:g} deg: check the straps, do the pose again)"
         )
 
 

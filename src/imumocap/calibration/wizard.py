@@ -299,14 +299,10 @@ class Wizard:
             warnings.append(self._weak_text)
         instruction = INSTRUCTION[phase]
         if self._weak and phase in (Phase.TPOSE, Phase.BOW):
-            instruction = (
-                f"Did not rotate: {', '.join(self._weak)}. Check the straps and do the "
-                f"{POSE_TITLE[pose or 'tpose'].lower()} again. " + instruction
-            )
+            instruction = "Once more, moving every limb: " + instruction
         if missing:
-            text = "Waiting for sensors: " + ", ".join(missing)
-            warnings.append(text)
-            instruction = text + ". " + instruction
+            warnings.append("Waiting for sensors: " + ", ".join(missing))
+            instruction = "Hold the pose: waiting for sensors. " + instruction
         sampling = pose is not None
         return WizardState(
             phase=phase,
