@@ -51,8 +51,11 @@ _SHOULDER_R, _ELBOW_R = slice(25, 29), 29
 _HIP_L, _KNEE_L = slice(30, 34), 34
 _SHOULDER_L, _ELBOW_L = slice(39, 43), 43
 
-# Tolerance on the norm of a clip's quaternions (they are stored to about 6 digits).
-_CLIP_NORM_TOLERANCE = 1e-3
+# Tolerance on the norm of a clip's quaternions before they are normalised. Some stretches of the
+# shipped clips were blended component-wise and never renormalised (kick: the right hip drops to
+# norm 0.58 over frames 16-35; punch: the neck to 0.92); normalising recovers a smooth rotation.
+# A zero or wildly scaled quaternion is a broken file.
+_CLIP_NORM_TOLERANCE = 0.5
 
 
 class MotionError(ImuMocapError, ValueError):
