@@ -350,3 +350,23 @@ def test_recalibrate_heading_restores_forward_walking():
         fixed, q_world_ref=quat.multiply(cal.q_world_ref, quat.about_z(drift))
     )
     assert tracking_error(player, wrong, rng).max() > np.radians(20.0)
+
+
+def test_heading_error_is_the_swing_direction_error():
+    # Sensitivity to an imperfect T-pose: the heading comes out off by exactly the angle between
+    # the swing's horizontal direction and the screen plane. An arm raised 5 deg forward of the
+    # plane costs 5 deg; a leg swung 25 deg out and 5 deg forward costs atan(tan 5 / tan 25).
+    params = CalibrationParams()
+    q_t = pose_truth(params, "tpose")
+    arm, leg = BONE_INDEX["upper_arm_r"], BONE_INDEX["thigh_r"]
+    # arm: straight out, then turned 5 deg about +Z toward the screen
+    q_t[arm] = quat.multiply(quat.about_z(deg(5.0)), q_t[arm])
+    # leg: 25 deg out about -Y and 5 deg forward about +X (foot toward +Y)
+    q_t[leg] = quat.multiply(quat.from_rotvec([deg(5.0), 0.0, 0.0]), q_t[leg])
+    foot = quat.rotate(q_t[leg], [0.0, 0.0, -1.0])
+    cal = calibrate(IDENT, q_t, IDENT, params)
+    assert cal.drift_angle_rad[arm] == pytest.approx(deg(-5.0), abs=1e-12)
+    assert cal.drift_angle_rad[leg] == pytest.approx(-np.arctan2(foot[1], foot[0]), abs=1e-12)
+    assert np.degrees(abs(cal.drift_angle_rad[leg])) == pytest.approx(
+        np.degrees(np.arctan(np.tan(deg(5.0)) / np.tan(deg(25.0)))), abs=0.5
+    )
