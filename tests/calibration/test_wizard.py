@@ -278,3 +278,20 @@ def test_logged_events_replay_the_same_schedule_headless():
     replay_samples = [e for e in replay.pop_events() if e[0] == "sample"]
     live_samples = [e for e in events if e[0] == "sample" and e[2] >= 10.0]
     assert replay_samples == live_samples
+
+
+def test_cancel_clears_the_warnings_of_an_abandoned_run():
+    rng = np.random.default_rng(SEED)
+    player = make_player(rng)
+    params = CalibrationParams()
+    wiz = Wizard(params)
+    wiz.start(0.0)
+
+    def frozen(t, state):  # nobody moves: every T-pose attempt is weak
+        return IDENT if state.pose == "tpose" else None
+
+    s = run(wiz, player, 0.0, 8.5, truth=frozen)
+    assert s.phase is Phase.TPOSE and len(s.weak_bones) == 9 and s.warnings
+    s = wiz.cancel(9.0)
+    assert s.phase is Phase.IDLE and s.warnings == () and s.weak_bones == ()
+    assert wiz.pop_events()[-1] == ("phase", "idle", 9.0)

@@ -178,6 +178,7 @@ class Wizard:
     def cancel(self, now_s: float) -> WizardState:
         """Abandon a run in progress; keep the previous calibration."""
         self._steps = []
+        self._weak, self._weak_text, self._attempt = (), None, 1
         self._enter(Phase.TRACKING if self._calibration is not None else Phase.IDLE, now_s)
         self._state = self._make_state(now_s, ())
         return self._state
@@ -283,8 +284,8 @@ class Wizard:
                     q_import=self._q_import,
                 )
             except CalibrationError as e:  # the steps above check the same; belt and braces
-                self._weak_text = str(e)
                 self.start(now_s)
+                self._weak_text = str(e)
                 return
         elif phase is Phase.HEADING:
             assert self._calibration is not None
