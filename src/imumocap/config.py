@@ -206,7 +206,7 @@ def _build(cls: type[T], data: Mapping[str, Any], prefix: str) -> T:
         return cls(**kwargs)
     except _KeyError:
         raise
-    except (ValueError, TypeError) as e:
+    except (ValueError, TypeError, ConfigError) as e:
         raise _KeyError(prefix or "(top level)", str(e)) from None
 
 

@@ -143,3 +143,12 @@ def test_normalize_rejects_zero():
 def test_assert_quat_close_fails_on_different_rotations():
     with pytest.raises(AssertionError, match="differ"):
         quat.assert_quat_close(quat.IDENTITY, quat.about_z(0.01), atol_rad=1e-6)
+
+
+def test_assert_quat_close_reports_worst_of_a_2d_batch():
+    """Regression: a flat argmax was used as a first-axis index on (T, 10, 4) input."""
+    a = np.tile(quat.IDENTITY, (3, 10, 1))
+    b = a.copy()
+    b[2, 7] = quat.about_z(0.1)
+    with pytest.raises(AssertionError, match="flat index 27"):
+        quat.assert_quat_close(a, b, atol_rad=1e-6)

@@ -271,7 +271,7 @@ def assert_quat_close(actual: ArrayLike, expected: ArrayLike, atol_rad: float = 
 
     Raises ``AssertionError`` with the worst element and its angle in degrees.
     """
-    ang = np.atleast_1d(angle_between(actual, expected))
+    ang = np.atleast_1d(angle_between(actual, expected)).ravel()
     worst = int(np.argmax(ang))
     if ang[worst] > atol_rad:
         raise AssertionError(
