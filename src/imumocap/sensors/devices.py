@@ -161,7 +161,8 @@ class Yost2Link:
             who = "" if logical_id is None else f" (logical id {logical_id})"
             if hdr.echo != cmd:
                 raise DeviceError(
-                    f"{self.port.port}: reply to 0x{hdr.echo:02X} when 0x{cmd:02X} was sent{who}"
+                    f"{self.port.port}: reply to 0x{hdr.echo:02X} when 0x{cmd:02X} was sent{who}: "
+                    "is this a 3-Space Gen-2 device?"
                 )
             if hdr.failed:
                 raise DeviceError(f"{self.port.port}: command 0x{cmd:02X} failed{who}")

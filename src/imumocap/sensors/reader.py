@@ -134,6 +134,7 @@ class PortReader:
         self.streaming = threading.Event()
         self._thread: threading.Thread | None = None
         self._status = PortStatus(port.url, port.protocol, "stopped")
+        self._changed = threading.Condition()
         self._port: serial.SerialBase | None = None
 
     # control -----------------------------------------------------------------------------
@@ -175,7 +176,20 @@ class PortReader:
         return self._status
 
     def _set(self, **changes: object) -> None:
-        self._status = self._status._replace(**changes)  # one reference assignment
+        with self._changed:
+            self._status = self._status._replace(**changes)  # one reference assignment
+            self._changed.notify_all()
+
+    def wait_status(
+        self, predicate: Callable[[PortStatus], bool], timeout_s: float = 5.0
+    ) -> PortStatus | None:
+        """Wait until ``predicate(status)`` holds; return that status, or ``None`` on timeout.
+
+        For tests and tools: the frame loop reads :meth:`status` and never waits.
+        """
+        with self._changed:
+            ok = self._changed.wait_for(lambda: predicate(self._status), timeout_s)
+            return self._status if ok else None
 
     # thread ------------------------------------------------------------------------------
 

@@ -184,6 +184,7 @@ class YostDevice:
         self.sent = [0] * sensors
         self.commands: list[tuple[int, int | None, int]] = []
         self._lock = threading.Lock()  # receive() and due() may run on different threads
+        self._seen = threading.Condition(self._lock)
         self.power_cycle()
 
     # -- state ---------------------------------------------------------------------------
@@ -199,6 +200,28 @@ class YostDevice:
         for s in self.sensors:
             s.reset()
         self._inbuf = bytearray()
+
+    def wait_command(
+        self,
+        cmd: int,
+        logical_id: int | None = None,
+        start: int | None = None,
+        after: int = 0,
+        timeout_s: float = 5.0,
+    ) -> bool:
+        """Wait until the device has received ``cmd`` (to ``logical_id``, with ``start``).
+
+        Only commands from index ``after`` of :attr:`commands` on count.
+        """
+
+        def seen() -> bool:
+            return any(
+                c == cmd and lid == logical_id and (start is None or st == start)
+                for st, lid, c in self.commands[after:]
+            )
+
+        with self._seen:
+            return self._seen.wait_for(seen, timeout_s)
 
     def _device_time_us(self, now_ns: int) -> int:
         return (now_ns // 1000) & 0xFFFFFFFF
@@ -241,6 +264,7 @@ class YostDevice:
                 args = packet[head:-1]
                 self.commands.append((start, lid, cmd))
                 out += self._command(start, lid, cmd, args)
+                self._seen.notify_all()
             return bytes(out)
 
     def _command(self, start: int, lid: int | None, cmd: int, args: bytes) -> bytes:

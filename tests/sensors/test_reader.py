@@ -1,0 +1,180 @@
+"""Reader threads end to end: simulators over ptys into the buffer; unplug and recovery."""
+
+from __future__ import annotations
+
+import math
+import os
+
+import numpy as np
+import pytest
+
+from imumocap.geometry import quat
+from imumocap.sensors.buffer import LatestSampleBuffer
+from imumocap.sensors.params import PortParams
+from imumocap.sensors.protocols import line as lp
+from imumocap.sensors.protocols import yost2 as y
+from imumocap.sensors.reader import PortReader, axis_remapper
+from imumocap.sensors.simulators import LineEmitter, PtyServer, YostDevice
+
+TEN = {i: 13 + i for i in range(10)}
+
+
+def test_dongle_ten_channels_over_pty_into_buffer(waiter_for):
+    dev = YostDevice("dongle", sensors=10)
+    buf = LatestSampleBuffer(TEN.values())
+    waiter = waiter_for(buf)
+    with PtyServer(dev) as srv:
+        port = PortParams(url=srv.path, ids_to_channels=TEN, rate_hz=200.0)
+        with PortReader(port, buf) as reader:
+            assert reader.streaming.wait(5.0), reader.status()
+            assert waiter.wait(lambda c: all(c[ch] >= 50 for ch in TEN.values()), 10.0)
+            snap = buf.snapshot()
+            st = reader.status()
+            n_before = len(dev.commands)
+        # Stopping sends stop-streaming to the dongle and to every logical id.
+        assert dev.wait_command(
+            y.CMD_STOP_STREAMING, logical_id=9, start=y.START_WIRELESS, after=n_before
+        )
+        stops = dev.commands[n_before:]
+        assert (y.START_WIRED, None, y.CMD_STOP_STREAMING) in stops
+        assert {lid for _, lid, c in stops if c == y.CMD_STOP_STREAMING} >= set(TEN)
+    assert st.state == "streaming" and st.error == "" and st.garbage_bytes == 0
+    q, valid = snap.quaternions(list(TEN.values()))
+    assert valid.all()
+    np.testing.assert_allclose(quat.norm(q), 1.0, atol=1e-12)
+    # Each channel carries its own sensor: the quaternions agree with the motion source at the
+    # device timestamp (the simulator's clock is monotonic microseconds).
+    for lid, ch in TEN.items():
+        s = snap.sample(ch)
+        assert s is not None and s.device_t_us is not None
+        t_s = ((s.device_t_us - dev.t0_ns // 1000) % 2**32) * 1e-6  # unwrap the 32-bit clock
+        expected = dev.motion(t_s)[lid]
+        quat.assert_quat_close(np.array(s.q_ref_sensor), expected, atol_rad=1e-4)
+    # Sequence numbers per channel are 0, 1, 2, ... with no gap.
+    for ch in TEN.values():
+        seqs = [s.seq for s in waiter.samples if s.channel == ch]
+        assert seqs == list(range(len(seqs)))
+    assert all(st.rate_hz > 100 for st in snap.stats)
+    # The device was configured as documented: header 0x57 on both sides, untared slot 0x06.
+    assert dev.wired_bits == dev.wireless_bits == y.HEADER_DONGLE
+    assert all(s.slots == (y.CMD_UNTARED_QUAT,) for s in dev.sensors)
+    assert all(s.interval_us == 5000 for s in dev.sensors)
+
+
+def test_unplug_recovers_and_other_port_never_pauses(waiter_for):
+    dongle = YostDevice("dongle", sensors=3)
+    wired = YostDevice("wired")
+    chans = [13, 14, 15, 16]
+    buf = LatestSampleBuffer(chans)
+    waiter = waiter_for(buf)
+    with PtyServer(dongle) as srv_a, PtyServer(wired) as srv_b:
+        pa = PortParams(url=srv_a.path, ids_to_channels={0: 13, 1: 14, 2: 15}, rate_hz=200.0)
+        pb = PortParams(url=srv_b.path, channel=16, rate_hz=200.0)
+        with PortReader(pa, buf, reconnect_max_s=0.2) as ra, PortReader(pb, buf) as rb:
+            assert ra.streaming.wait(5.0) and rb.streaming.wait(5.0)
+            assert waiter.wait_more(chans, 20)
+            t_unplug = waiter.times[16][-1]
+            srv_a.unplug()
+            # The failure is reported with its reason while the cable is out...
+            st = ra.wait_status(lambda s: s.state == "error")
+            assert st is not None, ra.status()
+            assert st.failures >= 1 and st.error
+            assert not ra.streaming.is_set()
+            # ... and port B keeps streaming meanwhile.
+            assert waiter.wait_more([16], 40)
+            srv_a.replug()
+            assert ra.streaming.wait(5.0), ra.status()
+            assert waiter.wait_more([13, 14, 15], 20)
+            t_back = waiter.times[13][-1]
+            assert waiter.wait_more([16], 5)
+        st = ra.status()
+    assert st.reconnects == 1
+    snap = buf.snapshot()
+    assert [s.reconnects for s in snap.stats] == [1, 1, 1, 0]
+    # Port B's channel never paused during the outage (200 Hz; allow a loaded CI machine).
+    times_b = np.array([t for t in waiter.times[16] if t_unplug <= t <= t_back])
+    assert len(times_b) > 40
+    assert np.diff(times_b).max() * 1e-9 < 0.2
+    assert rb.status().failures == 0
+
+
+def test_open_failure_is_reported_and_retried(tmp_path):
+    missing = str(tmp_path / "no-such-tty")
+    buf = LatestSampleBuffer([1])
+    reader = PortReader(PortParams(url=missing, channel=1), buf, reconnect_max_s=0.1)
+    reader.start()
+    try:
+        st = reader.wait_status(lambda s: s.failures >= 2)
+        assert st is not None
+    finally:
+        reader.stop()
+    assert st.state in ("error", "connecting")
+    assert "no-such-tty" in st.error and "No such file" in st.error
+    assert "\n" not in st.error
+    assert reader.status().state == "stopped"
+    # The channel can be owned again after stop().
+    buf.writer(1)
+
+
+def test_non_yost_device_fails_setup_and_is_retried():
+    buf = LatestSampleBuffer([1])
+    with PtyServer(LineEmitter(1, 200.0)) as srv:
+        reader = PortReader(PortParams(url=srv.path, channel=1), buf, reconnect_max_s=0.1)
+        with reader:
+            assert reader.wait_status(lambda s: s.failures >= 1) is not None
+    assert "3-Space Gen-2" in reader.status().error
+
+
+def test_line_board_over_pty_with_garbage(waiter_for):
+    buf = LatestSampleBuffer([20, 21])
+    waiter = waiter_for(buf)
+    em = LineEmitter(sensors=3, rate_hz=100.0)
+    with PtyServer(em) as srv:
+        port = PortParams(url=srv.path, protocol="line", ids_to_channels={0: 20, 1: 21})
+        with PortReader(port, buf) as reader:
+            assert waiter.wait_more([20, 21], 10)
+            # Inject noise and a bad line between good ones, straight into the pty.
+            os.write(
+                srv._master,
+                b"\x00\xffnoise\r\n$Q,0,1,nan,0,0,0\n" + lp.format_q_line(1, 5, (1, 0, 0, 0)),
+            )
+            assert waiter.wait_more([20, 21], 10)
+            st = reader.status()
+    assert st.unknown_ids > 0  # sensor id 2 maps to no channel
+    assert buf.snapshot().stats[0].invalid == 1
+    assert all(math.isfinite(c) for s in waiter.samples for c in s.q_ref_sensor)
+
+
+def test_yostsim_url_wired_with_header_checksum_and_tared(waiter_for):
+    buf = LatestSampleBuffer([5])
+    waiter = waiter_for(buf)
+    port = PortParams(
+        url="yostsim://wired", channel=5, tared=True, header_checksum=True, rate_hz=500
+    )
+    with PortReader(port, buf) as reader:
+        assert waiter.wait_more([5], 50)
+        assert reader.status().checksum_errors == 0
+    assert buf.snapshot().stats[0].rate_hz > 250
+
+
+def test_axis_remap_conjugates_by_the_permutation():
+    assert axis_remapper("+x+y+z") is None
+    remap = axis_remapper("+y-x+z")  # a 90-degree turn about z
+    assert remap is not None
+    q_dev = quat.from_axis_angle([1, 0, 0], 0.3)  # about device x
+    q_world = np.array(remap(tuple(q_dev)))
+    # device x is world -y under this remap: world x = device y, world y = -device x
+    quat.assert_quat_close(q_world, quat.from_axis_angle([0, -1, 0], 0.3), atol_rad=1e-12)
+
+
+def test_reader_cannot_start_twice_and_stop_is_idempotent():
+    buf = LatestSampleBuffer([1])
+    r = PortReader(PortParams(url="yostsim://wired", channel=1), buf)
+    r.start()
+    with pytest.raises(RuntimeError):
+        r.start()
+    r.stop()
+    r.stop()
+    r.start()  # restartable
+    assert r.streaming.wait(5.0)
+    r.stop()
