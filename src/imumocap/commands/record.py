@@ -1,0 +1,300 @@
+"""``imumocap record``: record every sample of every sensor to a file, headless.
+
+The sensors are the configured ports (``sensors.source: ports``) or one port given with
+``--url`` (a device path or pyserial URL, e.g. the built-in simulator
+``yostsim://dongle?sensors=10``). Recording runs for ``--duration`` seconds or until Ctrl-C
+(or SIGTERM); either way the file is closed cleanly. Once a second a status line shows each
+channel's rate. The native format (``.imurec``) keeps every sample plus port disconnect and
+reconnect events; ``--format csv`` (or an ``OUT.csv``) writes the CSV stream format instead.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import signal
+import sys
+import threading
+import time
+import urllib.parse
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from types import FrameType
+from typing import Any, NamedTuple, TextIO
+
+from imumocap import config as config_mod
+from imumocap.bones import BONES
+from imumocap.errors import ConfigError
+from imumocap.io.csvstream import CsvRecorder
+from imumocap.io.recording import EVENT_DISCONNECT, EVENT_RECONNECT, Recorder
+
+#: How often the loop wakes to check the duration, Ctrl-C and port states.
+POLL_S = 0.1
+#: How often the status line is refreshed.
+STATUS_PERIOD_S = 1.0
+
+
+def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    p = sub.add_parser(
+        "record",
+        help="record the sensors (or a simulator) to a file, headless",
+        description=__doc__.split("\n\n", 1)[1] if __doc__ else None,
+    )
+    p.add_argument("out", metavar="OUT", help="file to create (.imurec, or .csv for CSV)")
+    p.add_argument(
+        "--duration", type=float, metavar="S", help="seconds to record (default: until Ctrl-C)"
+    )
+    p.add_argument("--config", metavar="FILE", help="configuration file (channels, sensors)")
+    p.add_argument("--url", metavar="URL", help="record this one port instead of the config's")
+    p.add_argument(
+        "--protocol",
+        choices=("yost2", "line"),
+        default="yost2",
+        help="wire protocol of --url (default yost2)",
+    )
+    p.add_argument(
+        "--sensors",
+        type=int,
+        metavar="N",
+        help="sensors behind --url: dongle logical ids or line ids 0..N-1, fed to the bones' "
+        "channels in bone order (default: the simulator URL's sensors=, else 10)",
+    )
+    p.add_argument(
+        "--wired",
+        action="store_true",
+        help="--url is one wired 3-Space sensor (feeds the pelvis channel)",
+    )
+    p.add_argument(
+        "--format",
+        choices=("imurec", "csv"),
+        help="file format (default: from OUT's extension, else imurec)",
+    )
+    p.add_argument("--overwrite", action="store_true", help="replace OUT if it exists")
+    p.add_argument("--quiet", action="store_true", help="no status line")
+    p.set_defaults(func=run)
+
+
+# -- sources ------------------------------------------------------------------------------------
+
+
+def port_from_url(
+    url: str,
+    protocol: str,
+    channels: Mapping[str, int],
+    sensors: int | None = None,
+    wired: bool = False,
+) -> Any:
+    """The :class:`~imumocap.sensors.params.PortParams` of a ``--url`` port."""
+    from imumocap.sensors.params import PortParams
+
+    parts = urllib.parse.urlsplit(url)
+    if parts.scheme == "yostsim":
+        kind = (parts.netloc or parts.path.strip("/")) or "dongle"
+        wired = wired or kind == "wired"
+        if sensors is None:
+            opts = urllib.parse.parse_qs(parts.query)
+            try:
+                sensors = int(opts["sensors"][-1]) if "sensors" in opts else None
+            except ValueError:
+                raise ConfigError(f"--url {url}: sensors= must be a whole number") from None
+            if sensors is None and kind in ("line", "wired"):
+                sensors = 1
+    order = [channels[b] for b in BONES if b in channels]
+    if wired:
+        if protocol != "yost2":
+            raise ConfigError("--wired is for a 3-Space sensor (--protocol yost2)")
+        return PortParams(url=url, protocol="yost2", channel=order[0])
+    n = 10 if sensors is None else sensors
+    if not 1 <= n <= len(order):
+        raise ConfigError(f"--sensors must be 1-{len(order)} (one per bone), got {n}")
+    ids = {i: order[i] for i in range(n)}
+    try:
+        return PortParams(url=url, protocol=protocol, ids_to_channels=ids)  # type: ignore[arg-type]
+    except ValueError as e:
+        raise ConfigError(f"--url {url}: {e}") from None
+
+
+def make_source(args: argparse.Namespace, cfg: config_mod.Config) -> Any:
+    """The sample source the command records: ``--url`` or the configured ports."""
+    from imumocap.sensors.source import PortsSource
+
+    if args.url:
+        port = port_from_url(args.url, args.protocol, cfg.channels, args.sensors, args.wired)
+        params = dataclasses.replace(cfg.sensors, source="ports", ports=(port,))
+        return PortsSource(params, cfg.channels)
+    if args.sensors is not None or args.wired:
+        raise ConfigError("--sensors and --wired go with --url")
+    if cfg.sensors.source != "ports":
+        raise ConfigError(
+            f"sensors.source is {cfg.sensors.source!r}: nothing to record; configure "
+            "sensors.ports (source: ports) or give --url (e.g. yostsim://dongle?sensors=10)"
+        )
+    return PortsSource(cfg.sensors, cfg.channels)
+
+
+def _rate_hints(source: Any) -> dict[int, float] | None:
+    rates: dict[int, float] = {}
+    for port in getattr(getattr(source, "params", None), "ports", ()):
+        if port.protocol == "yost2":
+            for ch in port.channels():
+                rates[ch] = float(port.rate_hz)
+    return rates or None
+
+
+# -- the recording loop -------------------------------------------------------------------------
+
+
+class RecordSummary(NamedTuple):
+    path: Path
+    samples: int
+    per_channel: dict[int, int]
+    duration_s: float
+    interrupted: bool
+    events: int
+
+
+def format_status(elapsed_s: float, snapshot: Any, written: int) -> str:
+    """One status line: elapsed time, each channel's rate (``-`` for none yet), samples."""
+    parts = []
+    for ch, sample, st in zip(snapshot.channels, snapshot.samples, snapshot.stats, strict=True):
+        rate = "-" if sample is None else f"{st.rate_hz:.0f}"
+        parts.append(f"{ch}:{rate}")
+    total = sum(st.samples for st in snapshot.stats)
+    return f"{elapsed_s:7.1f} s  Hz {' '.join(parts)}  samples {total} (written {written})"
+
+
+def record(
+    source: Any,
+    recorder: Recorder,
+    duration_s: float | None = None,
+    *,
+    stream: TextIO | None = None,
+    clock: Callable[[], float] = time.monotonic,
+    sleep: Callable[[float], None] = time.sleep,
+    stop: threading.Event | None = None,
+) -> RecordSummary:
+    """Record ``source`` into ``recorder`` until ``duration_s`` passes, ``stop`` is set or
+    Ctrl-C; the source is stopped and the recorder closed in every case.
+
+    ``source`` is any sample source (``buffer``, ``start()``, ``stop()``, ``status()``); every
+    sample reaches the recorder through a buffer listener on the reader threads. Port state
+    changes to and from ``"error"`` are recorded as disconnect and reconnect events.
+    """
+    remove = source.buffer.add_listener(recorder.add_sample)
+    t_start = clock()
+    interrupted = False
+    events = 0
+    tty = bool(stream is not None and getattr(stream, "isatty", lambda: False)())
+    states: dict[int, str] = {}
+    try:
+        source.start()
+        next_status = t_start + STATUS_PERIOD_S
+        while True:
+            now = clock()
+            if duration_s is not None and now - t_start >= duration_s:
+                break
+            if stop is not None and stop.is_set():
+                interrupted = True
+                break
+            events += _port_events(source, recorder, states)
+            if stream is not None and now >= next_status:
+                line = format_status(
+                    now - t_start, source.buffer.snapshot(), recorder.samples_written
+                )
+                stream.write(("\r" + line + "\x1b[K") if tty else line + "\n")
+                stream.flush()
+                next_status += STATUS_PERIOD_S
+            wait = POLL_S
+            if duration_s is not None:
+                wait = min(wait, max(0.0, t_start + duration_s - now))
+            sleep(wait)
+    except KeyboardInterrupt:
+        interrupted = True
+    finally:
+        try:
+            source.stop()
+        finally:
+            remove()
+            recorder.close()
+        if stream is not None and tty:
+            stream.write("\n")
+    elapsed = clock() - t_start
+    counts = {
+        ch: st.samples
+        for ch, st in zip(source.buffer.channels, source.buffer.snapshot().stats, strict=True)
+    }
+    return RecordSummary(
+        recorder.path, recorder.samples_written, counts, elapsed, interrupted, events
+    )
+
+
+def _port_events(source: Any, recorder: Recorder, states: dict[int, str]) -> int:
+    """Record ``disconnect`` / ``reconnect`` when a port enters or leaves the error state."""
+    n = 0
+    try:
+        statuses = source.status()
+    except Exception:  # a source's status is a diagnostic; never end a recording over it
+        return 0
+    for i, st in enumerate(statuses if isinstance(statuses, tuple) else ()):
+        state = getattr(st, "state", None)
+        if state is None:
+            continue
+        before = states.get(i)
+        states[i] = state
+        url = getattr(st, "url", str(i))
+        if state == "error" and before != "error":
+            recorder.add_event(EVENT_DISCONNECT, port=url, reason=getattr(st, "error", ""))
+            n += 1
+        elif before == "error" and state == "streaming":
+            recorder.add_event(EVENT_RECONNECT, port=url)
+            n += 1
+    return n
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.duration is not None and not args.duration > 0:
+        raise ConfigError(f"--duration must be positive, got {args.duration}")
+    out = Path(args.out)
+    fmt = args.format or ("csv" if out.suffix.lower() == ".csv" else "imurec")
+    cfg = config_mod.load(args.config)
+    source = make_source(args, cfg)
+    meta = {
+        "command": "record",
+        "body": config_mod.to_mapping(cfg.body),
+        "sensors": config_mod.to_mapping(
+            source.params if hasattr(source, "params") else cfg.sensors
+        ),
+    }
+    if fmt == "csv":
+        recorder: Recorder = CsvRecorder(out, overwrite=args.overwrite)
+    else:
+        recorder = Recorder(
+            out,
+            meta,
+            channel_to_bone=cfg.channel_to_bone(),
+            sample_rate_hz=_rate_hints(source),
+            overwrite=args.overwrite,
+        )
+    stream = None if args.quiet else sys.stderr
+    # SIGTERM ends a recording like Ctrl-C (a service manager or `timeout` stops it cleanly).
+    stop = threading.Event()
+    previous = None
+    if threading.current_thread() is threading.main_thread():
+
+        def on_term(signum: int, frame: FrameType | None) -> None:
+            stop.set()
+
+        previous = signal.signal(signal.SIGTERM, on_term)
+    try:
+        summary = record(source, recorder, args.duration, stream=stream, stop=stop)
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+    per = ", ".join(f"{ch}:{n}" for ch, n in summary.per_channel.items())
+    how = "stopped" if summary.interrupted else "done"
+    print(
+        f"{how}: {summary.samples} samples in {summary.duration_s:.1f} s to {summary.path} ({per})"
+    )
+    if summary.samples == 0:
+        print("imumocap: warning: no samples arrived (check the port and ids)", file=sys.stderr)
+    return 0

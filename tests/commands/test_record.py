@@ -1,0 +1,225 @@
+"""``imumocap record``: end to end on the simulator, a synthetic source, Ctrl-C and SIGTERM."""
+
+from __future__ import annotations
+
+import io
+import os
+import signal
+import subprocess
+import sys
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from imumocap import cli
+from imumocap import config as config_mod
+from imumocap.commands import record as record_cmd
+from imumocap.io.csvstream import read_csv_stream
+from imumocap.io.recording import Recorder, read_recording
+from imumocap.sensors.buffer import LatestSampleBuffer
+
+
+def test_record_simulated_dongle_for_a_second_and_a_half(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "sim.imurec"
+    rc = cli.main(["record", str(out), "--url", "yostsim://dongle?sensors=10", "--duration", "1.5"])
+    assert rc == 0
+    rec = read_recording(out)
+    cfg = config_mod.Config()
+    assert rec.complete and rec.skipped_bytes == 0
+    assert rec.channels() == sorted(cfg.channels.values())
+    assert rec.channel_to_bone() == cfg.channel_to_bone()
+    assert rec.header["meta"]["body"] == config_mod.to_mapping(cfg.body)
+    assert rec.header["meta"]["command"] == "record"
+    for ch in rec.channels():
+        part = rec.samples_for(ch)
+        # The simulator streams at the 200 Hz asked for; allow for start-up and a busy machine.
+        assert 100 <= len(part) <= 1.5 * 200 + 10, (ch, len(part))
+        np.testing.assert_array_equal(part.seq, np.arange(len(part)))  # nothing lost
+        np.testing.assert_allclose(np.linalg.norm(part.q_ref_sensor, axis=1), 1.0, atol=1e-6)
+    assert rec.t_s.min() >= 0.0 and rec.t_s.max() <= 2.0
+    captured = capsys.readouterr()
+    assert "done:" in captured.out and str(out) in captured.out
+    assert "Hz 13:" in captured.err  # at least one status line
+
+
+def test_record_csv_from_line_simulator(tmp_path: Path) -> None:
+    out = tmp_path / "line.csv"
+    rc = cli.main(
+        [
+            "record",
+            str(out),
+            "--url",
+            "yostsim://line?sensors=3&rate=100",
+            "--protocol",
+            "line",
+            "--duration",
+            "1",
+            "--quiet",
+        ]
+    )
+    assert rc == 0
+    rec = read_csv_stream(out)
+    assert rec.channels() == [13, 14, 15]
+    assert all(len(rec.samples_for(c)) >= 30 for c in (13, 14, 15))
+    assert out.read_text().startswith("t_s,channel,qw,qx,qy,qz")
+
+
+class SyntheticSource:
+    """A sample source driven by the test's fake sleep: ``rate_hz`` samples per channel."""
+
+    def __init__(self, channels=(13, 14), rate_hz: float = 50.0) -> None:
+        self.buffer = LatestSampleBuffer(channels)
+        self.writers = [self.buffer.writer(c) for c in channels]
+        self.rate_hz = rate_hz
+        self.started = self.stopped = False
+        self.state = "streaming"
+
+    def start(self) -> SyntheticSource:
+        self.started = True
+        return self
+
+    def stop(self) -> None:
+        self.stopped = True
+
+    def status(self):
+        from imumocap.sensors.reader import PortStatus
+
+        return (PortStatus("synthetic://", "line", self.state, error="cable"),)
+
+
+def test_record_loop_with_synthetic_source_and_fake_clock(tmp_path: Path) -> None:
+    src = SyntheticSource()
+    now = [100.0]
+    t_ns = [100_000_000_000]
+
+    def sleep(dt: float) -> None:
+        # Publish what the sensors would have sent during dt, then move the clock on.
+        n = round(dt * src.rate_hz)
+        for _ in range(n):
+            t_ns[0] += round(1e9 / src.rate_hz)
+            for w in src.writers:
+                w.publish((1.0, 0.0, 0.0, 0.0), t_ns[0])
+        now[0] += dt
+        if 1.0 <= now[0] - 100.0 < 1.1:
+            src.state = "error"
+        elif now[0] - 100.0 >= 2.0:
+            src.state = "streaming"
+
+    out = tmp_path / "syn.imurec"
+    stream = io.StringIO()
+    recorder = Recorder(out, start_ns=100_000_000_000)
+    summary = record_cmd.record(
+        src, recorder, 3.0, stream=stream, clock=lambda: now[0], sleep=sleep
+    )
+    assert src.started and src.stopped and recorder.closed
+    assert not summary.interrupted and summary.duration_s == pytest.approx(3.0)
+    assert summary.samples == 2 * 150 and summary.per_channel == {13: 150, 14: 150}
+    lines = stream.getvalue().splitlines()
+    assert len(lines) == 2  # at 1 s and 2 s (the 3 s tick is the end)
+    assert "Hz 13:50 14:50" in lines[-1]
+    rec = read_recording(out)
+    assert len(rec) == 300
+    assert [(k, d.get("port")) for _t, k, d in rec.events] == [
+        ("disconnect", "synthetic://"),
+        ("reconnect", "synthetic://"),
+    ]
+    assert rec.events[0][2]["reason"] == "cable"
+
+
+def test_keyboard_interrupt_closes_the_file(tmp_path: Path) -> None:
+    src = SyntheticSource()
+    calls = [0]
+
+    def sleep(dt: float) -> None:
+        calls[0] += 1
+        src.writers[0].publish((1.0, 0.0, 0.0, 0.0), calls[0])
+        if calls[0] == 5:
+            raise KeyboardInterrupt
+
+    out = tmp_path / "int.imurec"
+    summary = record_cmd.record(src, Recorder(out), None, sleep=sleep)
+    assert summary.interrupted and summary.samples == 5 and src.stopped
+    rec = read_recording(out)
+    assert rec.complete and len(rec) == 5
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_signal_to_a_recording_process_closes_cleanly(tmp_path: Path, sig: int) -> None:
+    out = tmp_path / "sig.imurec"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "imumocap", "record", str(out), "--url", "yostsim://dongle"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        deadline = time.monotonic() + 30.0
+        n = 0
+        while time.monotonic() < deadline and n < 20:
+            if out.exists():
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore")
+                    try:
+                        n = len(read_recording(out))
+                    except Exception:
+                        n = 0
+            time.sleep(0.05)
+        assert n >= 20, "no samples were recorded"
+        proc.send_signal(sig)
+        stdout, stderr = proc.communicate(timeout=30.0)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 0, stderr
+    assert "stopped:" in stdout
+    assert "Traceback" not in stderr
+    rec = read_recording(out)
+    assert rec.complete and len(rec) >= n
+
+
+def test_errors_are_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "x.imurec"
+    out.write_bytes(b"keep")
+    assert cli.main(["record", str(out), "--url", "yostsim://dongle", "--duration", "1"]) == 4
+    err = capsys.readouterr().err
+    assert "already exists" in err and err.count("\n") == 1
+    assert out.read_bytes() == b"keep"
+    assert cli.main(["record", str(tmp_path / "y.imurec"), "--duration", "1"]) == 2
+    assert "nothing to record" in capsys.readouterr().err
+    assert cli.main(["record", str(tmp_path / "z.imurec"), "--duration", "0"]) == 2
+    bad = ["record", str(tmp_path / "w.imurec"), "--url", "yostsim://dongle", "--sensors", "11"]
+    assert cli.main(bad) == 2
+    assert "--sensors must be 1-10" in capsys.readouterr().err
+    assert not (tmp_path / "w.imurec").exists()
+
+
+def test_port_from_url_maps_ids_to_bone_channels() -> None:
+    ch = config_mod.Config().channels
+    p = record_cmd.port_from_url("yostsim://dongle?sensors=3", "yost2", ch)
+    assert p.ids_to_channels == {0: 13, 1: 14, 2: 15}
+    w = record_cmd.port_from_url("yostsim://wired", "yost2", ch)
+    assert w.ids_to_channels == {} and w.channel == 13
+    d = record_cmd.port_from_url("/dev/ttyACM0", "yost2", ch)
+    assert d.ids_to_channels == {i: 13 + i for i in range(10)}
+
+
+@pytest.mark.skipif(os.name != "posix", reason="POSIX signals")
+def test_sigterm_handler_is_restored(tmp_path: Path) -> None:
+    before = signal.getsignal(signal.SIGTERM)
+    cli.main(
+        [
+            "record",
+            str(tmp_path / "r.imurec"),
+            "--url",
+            "yostsim://dongle?sensors=1",
+            "--duration",
+            "0.2",
+            "--quiet",
+        ]
+    )
+    assert signal.getsignal(signal.SIGTERM) is before
