@@ -85,6 +85,9 @@ class Yost2Link:
         self.port = port
         self.wired_bits = 0
         self.wireless_bits = 0
+        #: Streamed packets that arrived while waiting for replies (header and data, in order):
+        #: the reader feeds them to its parser first, so no sample is lost during set-up.
+        self.stream_backlog = bytearray()
 
     # raw I/O -----------------------------------------------------------------------------
 
@@ -152,9 +155,11 @@ class Yost2Link:
         self.write(y.command(cmd, data, logical_id=logical_id, header=True))
         end = time.monotonic() + REPLY_TIMEOUT_S
         while True:
-            hdr = layout.unpack(self.read_exactly(layout.size))
+            raw_hdr = self.read_exactly(layout.size)
+            hdr = layout.unpack(raw_hdr)
             body = self.read_exactly(hdr.length or 0) if hdr.length else b""
             if hdr.echo == y.STREAM_ECHO:
+                self.stream_backlog += raw_hdr + body
                 if time.monotonic() > end:
                     raise DeviceError(f"{self.port.port}: no reply to command 0x{cmd:02X}")
                 continue
@@ -182,6 +187,7 @@ class Yost2Link:
         for lid in logical_ids:
             self.write(y.command(y.CMD_STOP_STREAMING, logical_id=lid))
         self.drain()
+        self.stream_backlog.clear()
 
     def start_streaming(
         self,

@@ -202,7 +202,7 @@ class PortReader:
             try:
                 port = transports.open_port(self.params.url, self.params.baudrate)
                 self._port = port
-                parser, warnings = self._setup(port)
+                parser, warnings, backlog = self._setup(port)
                 if failed_before:
                     for w in self._writers.values():
                         w.count_reconnect()
@@ -210,7 +210,7 @@ class PortReader:
                 self._set(state="streaming", error="", warnings=tuple(warnings))
                 self.streaming.set()
                 backoff = RECONNECT_MIN_S
-                self._pump(port, parser)
+                self._pump(port, parser, backlog)
             except (DeviceError, serial.SerialException, OSError) as e:
                 self.streaming.clear()
                 failed_before = True
@@ -234,11 +234,11 @@ class PortReader:
         self.streaming.clear()
         self._set(state="stopped")
 
-    def _setup(self, port: serial.SerialBase) -> tuple[_Parser, list[str]]:
+    def _setup(self, port: serial.SerialBase) -> tuple[_Parser, list[str], bytes]:
         p = self.params
         if p.protocol == "line":
             port.reset_input_buffer()
-            return line_proto.LineParser(csv_order=p.csv_order), []
+            return line_proto.LineParser(csv_order=p.csv_order), [], b""
         link = Yost2Link(port)
         lids = sorted(self._ids) if self._dongle else []
         link.stop_streaming(lids)
@@ -257,7 +257,7 @@ class PortReader:
             link.set_headers(bits)
             warnings = link.start_streaming([None], (slot,), interval_us)
             parser = y.StreamParser(bits, (slot,), default_logical_id=0)
-        return parser, warnings
+        return parser, warnings, bytes(link.stream_backlog)
 
     def _send_stop(self, port: serial.SerialBase) -> None:
         if self.params.protocol != "yost2":
@@ -271,7 +271,7 @@ class PortReader:
         except Exception:  # the port may already be gone; stopping must not fail
             pass
 
-    def _pump(self, port: serial.SerialBase, parser: _Parser) -> None:
+    def _pump(self, port: serial.SerialBase, parser: _Parser, backlog: bytes = b"") -> None:
         writers = self._writers
         remap = self._remap
         base = self._status  # counters of earlier connections; this parser's are added
@@ -291,7 +291,10 @@ class PortReader:
 
         try:
             while not self._stop.is_set():
-                data = port.read(port.in_waiting or 1)
+                if backlog:
+                    data, backlog = backlog, b""  # streamed while set-up replies were awaited
+                else:
+                    data = port.read(port.in_waiting or 1)
                 if not data:
                     continue
                 t_ns = time.monotonic_ns()

@@ -1,0 +1,147 @@
+"""Ingest benchmark: ten channels at 500 Hz each from the simulated 3-Space dongle over a pty.
+
+Measures, on this machine:
+
+* samples sent by the simulator vs received in the buffer (the target is zero lost);
+* arrival-to-buffer latency: the simulator stamps each packet's header timestamp with the host's
+  monotonic clock in microseconds when it writes it; the reader stamps ``t_ns`` when the bytes are
+  complete; p50/p99/max of the difference;
+* the reader thread's CPU share (its thread CPU clock over wall time) and the simulator's;
+* parser throughput in samples/s on a pre-built byte buffer (no I/O).
+
+Prints the figures, then one JSON object on the last line.
+
+    python tools/bench_ingest.py [--seconds 30] [--rate 500] [--sensors 10]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import threading
+import time
+
+import numpy as np
+
+from imumocap.sensors.buffer import LatestSampleBuffer
+from imumocap.sensors.params import PortParams
+from imumocap.sensors.protocols import yost2 as y
+from imumocap.sensors.reader import PortReader
+from imumocap.sensors.sample import Sample
+from imumocap.sensors.simulators import PtyServer, SyntheticMotion, YostDevice
+
+
+def thread_cpu_s(thread: threading.Thread) -> float:
+    """CPU seconds used so far by another (running) thread."""
+    assert thread.ident is not None
+    return time.clock_gettime(time.pthread_getcpuclockid(thread.ident))
+
+
+def parser_throughput(n_packets: int = 200_000, chunk: int = 4096) -> float:
+    """Samples/s of :class:`StreamParser` over a pre-built dongle stream, fed in chunks."""
+    layout = y.HeaderLayout(y.HEADER_DONGLE)
+    q = SyntheticMotion(10)(0.5)
+    frames = [
+        y.stream_packet(layout, y.quat_to_wire(q[i % 10]), timestamp_us=i, logical_id=i % 10)
+        for i in range(1000)
+    ]
+    data = b"".join(frames) * (n_packets // 1000)
+    parser = y.StreamParser(y.HEADER_DONGLE, logical_ids=range(10))
+    mv = memoryview(data)
+    t0 = time.perf_counter()
+    got = 0
+    for i in range(0, len(data), chunk):
+        got += len(parser.feed(mv[i : i + chunk]))
+    dt = time.perf_counter() - t0
+    assert got == n_packets, (got, n_packets)
+    return got / dt
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seconds", type=float, default=30.0)
+    ap.add_argument("--rate", type=float, default=500.0, help="Hz per sensor")
+    ap.add_argument("--sensors", type=int, default=10)
+    args = ap.parse_args()
+
+    n = args.sensors
+    ids = {i: 13 + i for i in range(n)}
+    device = YostDevice("dongle", sensors=n)
+    buf = LatestSampleBuffer(ids.values())
+    lat_us: list[int] = []
+    counts = [0]
+    cond = threading.Condition()
+
+    def on_sample(s: Sample) -> None:
+        # Runs on the reader thread: keep it cheap (append + counter).
+        assert s.device_t_us is not None
+        lat_us.append(((s.t_ns // 1000) - s.device_t_us) % 2**32)
+        with cond:
+            counts[0] += 1
+            cond.notify_all()
+
+    buf.add_listener(on_sample)
+    with PtyServer(device) as server:
+        port = PortParams(url=server.path, ids_to_channels=ids, rate_hz=args.rate)
+        reader = PortReader(port, buf)
+        reader.start()
+        if not reader.streaming.wait(10.0):
+            raise SystemExit(f"reader did not start streaming: {reader.status()}")
+        assert reader._thread is not None and server._thread is not None
+        t_wall0 = time.monotonic()
+        cpu_r0 = thread_cpu_s(reader._thread)
+        cpu_s0 = thread_cpu_s(server._thread)
+        time.sleep(args.seconds)
+        # Stop the device streaming, then wait until every sent sample has arrived (or 3 s).
+        device.receive(y.command(y.CMD_STOP_STREAMING))
+        sent = sum(device.sent)
+        with cond:
+            cond.wait_for(lambda: counts[0] >= sent, 3.0)
+        wall = time.monotonic() - t_wall0
+        cpu_reader = thread_cpu_s(reader._thread) - cpu_r0
+        cpu_sim = thread_cpu_s(server._thread) - cpu_s0
+        status = reader.status()
+        reader.stop()
+        dropped_bytes = server.dropped_bytes
+    received = counts[0]
+    lat = np.array(lat_us, dtype=float)
+    throughput = parser_throughput()
+    result = {
+        "bench": "ingest",
+        "machine": f"{platform.machine()} {platform.python_implementation()} "
+        f"{platform.python_version()}",
+        "load_avg_1min": round(os.getloadavg()[0], 2),
+        "sensors": n,
+        "rate_hz": args.rate,
+        "seconds": round(wall, 2),
+        "sent": sent,
+        "received": received,
+        "lost": sent - received,
+        "sim_dropped_bytes": dropped_bytes,
+        "garbage_bytes": status.garbage_bytes,
+        "latency_p50_ms": round(float(np.percentile(lat, 50)) / 1000, 3),
+        "latency_p99_ms": round(float(np.percentile(lat, 99)) / 1000, 3),
+        "latency_max_ms": round(float(lat.max()) / 1000, 3),
+        "reader_cpu_share": round(cpu_reader / wall, 4),
+        "simulator_cpu_share": round(cpu_sim / wall, 4),
+        "parser_samples_per_s": round(throughput),
+    }
+    print(f"{n} sensors x {args.rate:g} Hz over a pty for {wall:.1f} s")
+    print(f"  sent {sent}, received {received}, lost {sent - received}")
+    print(
+        f"  arrival-to-buffer latency p50 {result['latency_p50_ms']} ms, "
+        f"p99 {result['latency_p99_ms']} ms, max {result['latency_max_ms']} ms"
+    )
+    print(
+        f"  reader thread CPU {100 * result['reader_cpu_share']:.1f} % of one core, "
+        f"simulator {100 * result['simulator_cpu_share']:.1f} %"
+    )
+    print(f"  machine load average (1 min) {result['load_avg_1min']} on {os.cpu_count()} cores")
+    print(f"  parser throughput {throughput:,.0f} samples/s (pre-built bytes, 4 KiB chunks)")
+    print(json.dumps(result))
+
+
+if __name__ == "__main__":
+    main()
