@@ -295,10 +295,13 @@ def solve_batch(
 
     g = kinematic_matrix(skeleton)
     rel = np.empty((n, len(JOINTS), 3))
+    rel_flat = rel.reshape(n, _N_OUT)
+    outer = np.empty((min(n, _BLOCK), N_BONES, 4, 4))
     for b0 in range(0, n, _BLOCK):
         qb = qn[b0 : b0 + _BLOCK]
-        outer = (qb[:, :, :, None] * qb[:, :, None, :]).reshape(-1, N_BONES * 16)
-        rel[b0 : b0 + _BLOCK] = (outer @ g).reshape(-1, len(JOINTS), 3)
+        m = qb.shape[0]
+        np.multiply(qb[:, :, :, None], qb[:, :, None, :], out=outer[:m])
+        np.matmul(outer[:m].reshape(m, N_BONES * 16), g, out=rel_flat[b0 : b0 + m])
 
     # Plant state: hysteresis on d(t), the same comparisons as the live solver.
     ankles = rel[:, _ANKLES, :]  # (T, 2, 3): left, right
@@ -325,5 +328,5 @@ def solve_batch(
     keep = 1.0 - float(params.pullback_fraction)
     anchor[:, 2] = floor + _pullback(jump[:, 2], a0[2] - floor, keep)
 
-    p_world_joint = rel + (anchor - p_planted)[:, None, :]
-    return PoseSequence(t, qn, p_world_joint, planted)
+    rel += (anchor - p_planted)[:, None, :]  # now world positions
+    return PoseSequence(t, qn, rel, planted)
