@@ -16,9 +16,22 @@ channels:
   shin_l: 21
   shin_r: 22
 
-# The player's body. Segment lengths derive from the height (see docs/skeleton.md).
+# The player's body. Segment lengths derive from the height (Drillis & Contini fractions, see
+# docs/skeleton.md); give any measured length in metres to override it (null = from the height).
 body:
   height_m: 1.75
+  pelvis_length_m: null       # hip centre to spine base (0.100 H)
+  torso_length_m: null        # spine base to neck (0.214 H)
+  shoulder_half_width_m: null # midline to each shoulder joint (0.259 H / 2)
+  shoulder_drop_m: null       # shoulders below the neck (0.026 H)
+  hip_half_width_m: null      # hip centre to each hip joint (0.191 H / 2)
+  upper_arm_length_m: null    # 0.186 H
+  forearm_length_m: null      # 0.146 H
+  hand_length_m: null         # 0.108 H
+  thigh_length_m: null        # 0.245 H
+  shin_length_m: null         # 0.246 H
+  ankle_height_m: null        # ankle above the floor, foot flat (0.039 H)
+  foot_length_m: null         # 0.152 H
 
 calibration:
   countdown_s: 4.0          # paper IV.E: 4 s countdowns
@@ -52,7 +65,7 @@ smoothing:                  # off by default; added lag at 100 Hz in docs/calibr
   per_bone: {}              # e.g. {forearm_r: one_euro}
 
 solver:
-  planted_epsilon_m: 0.0005 # paper IV.F.2: 0.0005 units
+  planted_epsilon_m: 0.0005 # paper IV.F.2: 0.0005 units; the other ankle must be this much lower
   pullback_fraction: 0.5    # paper: half-way back to the floor each frame
 
 sensors:
