@@ -227,7 +227,7 @@ def resample(motion: Motion, rate_hz: float) -> Motion:
 def close_cycle(motion: Motion) -> Motion:
     """Make a cyclic clip's last keyframe repeat its first (up to the root's travel).
 
-    The DeepMimic cycles do not close exactly (walk: up to 29 degrees at the shoulders between
+    The DeepMimic cycles do not close exactly (walk: 18 degrees at the right arm between
     the last and the first keyframe, 7 degrees of pelvis heading). Each bone's mismatch
     ``delta = q_first q_last*`` is removed progressively over the cycle: ``q(t) <- slerp(1,
     delta, t / period) q(t)``, so the seam of a looped clip is continuous. The root's vertical
