@@ -68,7 +68,7 @@ def main() -> None:
 
     n = args.sensors
     ids = {i: 13 + i for i in range(n)}
-    device = YostDevice("dongle", sensors=n)
+    device = YostDevice("dongle", sensors=n, stamp="send")
     buf = LatestSampleBuffer(ids.values())
     lat_us: list[int] = []
     counts = [0]

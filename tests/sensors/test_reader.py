@@ -13,7 +13,7 @@ from imumocap.sensors.buffer import LatestSampleBuffer
 from imumocap.sensors.params import PortParams
 from imumocap.sensors.protocols import line as lp
 from imumocap.sensors.protocols import yost2 as y
-from imumocap.sensors.reader import PortReader, axis_remapper
+from imumocap.sensors.reader import PortReader, TimestampGaps, axis_remapper
 from imumocap.sensors.simulators import LineEmitter, PtyServer, YostDevice
 
 TEN = {i: 13 + i for i in range(10)}
@@ -178,3 +178,49 @@ def test_reader_cannot_start_twice_and_stop_is_idempotent():
     r.start()  # restartable
     assert r.streaming.wait(5.0)
     r.stop()
+
+
+def test_timestamp_gaps_count_missing_packets_and_follow_the_device_rate():
+    g = TimestampGaps(5000)
+    assert [g.update(t) for t in (0, 5000, 10000, 25000, 30000)] == [0, 0, 0, 2, 0]
+    assert g.update(30000) == 0  # same device tick
+    # Wrap of the 32-bit microsecond clock is one normal step.
+    g = TimestampGaps(5000)
+    assert g.update(2**32 - 2500) == 0 and g.update(2500) == 0
+    # A device that streams at 100 Hz when 200 Hz was asked: a few early counts, then none.
+    g = TimestampGaps(5000)
+    counted = [g.update(t * 10_000) for t in range(40)]
+    assert sum(counted) == TimestampGaps.STREAK and counted[-20:] == [0] * 20
+    # Jitter is not a gap.
+    g = TimestampGaps(5000)
+    assert sum(g.update(t * 5000 + (700 if t % 2 else -700)) for t in range(100)) == 0
+
+
+def test_lost_packets_show_as_sequence_gaps(waiter_for):
+    class Lossy(YostDevice):
+        """Drops every 10th streamed packet of logical id 1 (radio loss)."""
+
+        def due(self, now_ns=None):
+            data = super().due(now_ns)
+            size = y.HeaderLayout(self.wireless_bits).size + 16
+            frames = [data[i : i + size] for i in range(0, len(data), size)]
+            kept = []
+            for f in frames:
+                if f[6] == 1:
+                    self.n1 = getattr(self, "n1", 0) + 1
+                    if self.n1 % 10 == 0:
+                        continue
+                kept.append(f)
+            return b"".join(kept)
+
+    dev = Lossy("dongle", sensors=2)
+    buf = LatestSampleBuffer([1, 2])
+    waiter = waiter_for(buf)
+    with PtyServer(dev) as srv:
+        port = PortParams(url=srv.path, ids_to_channels={0: 1, 1: 2}, rate_hz=200.0)
+        with PortReader(port, buf):
+            assert waiter.wait_more([1, 2], 100, timeout_s=10.0)
+    st0, st1 = buf.snapshot().stats
+    assert st0.seq_gaps == 0
+    assert st1.seq_gaps >= 9
+    assert st1.seq_gaps <= dev.n1 // 10 + 1

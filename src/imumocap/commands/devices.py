@@ -9,7 +9,7 @@ from imumocap.errors import DeviceError
 from imumocap.sensors import devices
 
 
-def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "devices",
         help="list serial ports and known IMU devices; --probe identifies 3-Space units",

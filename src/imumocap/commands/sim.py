@@ -11,7 +11,7 @@ from imumocap.sensors import simulators
 KINDS = ("yost-dongle", "yost-wired", "line")
 
 
-def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "sim",
         help="simulate a Yost 3-Space dongle, a wired sensor or a line-protocol board on a pty",

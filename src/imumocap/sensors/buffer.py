@@ -44,7 +44,7 @@ class ChannelStats(NamedTuple):
     rate_hz: float = 0.0
     #: Receive time of the newest sample (``time.monotonic_ns``), 0 before the first one.
     last_t_ns: int = 0
-    #: Samples missing according to the device's own sequence numbers, where it has them.
+    #: Samples missing according to the device's sequence numbers or timestamps, where it has them.
     seq_gaps: int = 0
     #: Frames for this channel rejected for a bad checksum.
     checksum_errors: int = 0
@@ -151,17 +151,20 @@ class ChannelWriter:
         gyro: Vec3 | None = None,
         device_seq: int | None = None,
         device_seq_modulo: int = 256,
+        missed: int = 0,
     ) -> Sample:
         """Publish one already-validated reading; returns the :class:`Sample` it became.
 
         ``device_seq`` is a device-side packet counter (wrapping at ``device_seq_modulo``) used
-        to count gaps; the per-channel ``seq`` of the sample is always assigned here.
+        to count gaps; alternatively the caller says how many samples it knows were ``missed``
+        just before this one (e.g. from device timestamps). The per-channel ``seq`` of the
+        sample is always assigned here.
         """
         if t_ns is None:
             t_ns = time.monotonic_ns()
         sample = Sample(self.channel, t_ns, q_ref_sensor, self._seq, device_t_us, accel, gyro)
         self._seq += 1
-        gaps = self._stats.seq_gaps
+        gaps = self._stats.seq_gaps + missed
         if device_seq is not None:
             if self._last_device_seq is not None:
                 gaps += (device_seq - self._last_device_seq - 1) % device_seq_modulo

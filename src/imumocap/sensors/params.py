@@ -12,7 +12,7 @@ MAX_LOGICAL_ID = 14
 _AXIS = re.compile(r"^([+-])([xyz])([+-])([xyz])([+-])([xyz])$")
 
 
-def parse_axis_remap(text: str) -> tuple[tuple[int, int, int], ...]:
+def parse_axis_remap(text: str) -> tuple[tuple[int, ...], ...]:
     """The 3x3 signed permutation matrix ``M`` of an axis-remap string (``v_world = M v_device``).
 
     ``"+y-x+z"`` means world x = +device y, world y = -device x, world z = +device z. The

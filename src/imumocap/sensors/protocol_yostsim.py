@@ -23,6 +23,7 @@ from __future__ import annotations
 import threading
 import time
 import urllib.parse
+from typing import Any
 
 from serial.serialutil import PortNotOpenError, SerialBase, SerialException
 
@@ -62,11 +63,12 @@ def device_from_url(url: str) -> simulators.YostDevice | simulators.LineEmitter:
 class Serial(SerialBase):
     """A pyserial port whose other end is a simulated device (see the module docstring)."""
 
-    def __init__(self, *args, **kwargs) -> None:  # type: ignore[no-untyped-def]
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
         self._rx = bytearray()
         self._cond = threading.Condition()
         self._thread: threading.Thread | None = None
         self.device: simulators.YostDevice | simulators.LineEmitter | None = None
+        self.is_open: bool = False
         super().__init__(*args, **kwargs)
 
     def open(self) -> None:
@@ -134,7 +136,7 @@ class Serial(SerialBase):
             del self._rx[:size]
             return data
 
-    def write(self, data: bytes) -> int:  # type: ignore[override]
+    def write(self, data: bytes) -> int:
         if not self.is_open:
             raise PortNotOpenError()
         assert self.device is not None

@@ -18,7 +18,7 @@ from __future__ import annotations
 import threading
 import time
 from collections.abc import Callable
-from typing import NamedTuple, Protocol
+from typing import Any, NamedTuple, Protocol
 
 import numpy as np
 import serial
@@ -68,9 +68,9 @@ class _Parser(Protocol):
     garbage_bytes: int
     checksum_errors: int
     invalid: int
-    rejects: list  # type: ignore[type-arg]
+    rejects: list[Any]
 
-    def feed(self, data: bytes) -> list: ...  # type: ignore[type-arg]
+    def feed(self, data: bytes) -> list[Any]: ...
 
     def reset(self) -> None: ...
 
@@ -103,6 +103,45 @@ def axis_remapper(text: str) -> Callable[[Quat], Quat] | None:
         return _hamilton(_hamilton(m_q, q), m_conj)
 
     return remap
+
+
+class TimestampGaps:
+    """Counts samples missing from one sensor's stream, from its device timestamps.
+
+    3-Space packets carry no sequence number, but their microsecond timestamps advance by the
+    streaming interval. A step of ``k`` intervals means ``k - 1`` packets were lost. The interval
+    starts at the requested one and follows the device (an exponential average of normal steps;
+    eight big steps in a row mean the device simply streams slower, and become the new interval).
+    """
+
+    ADAPT = 1 / 16
+    STREAK = 8
+
+    def __init__(self, interval_us: float) -> None:
+        self.interval_us = float(interval_us)
+        self._last: int | None = None
+        self._streak = 0
+
+    def update(self, t_us: int) -> int:
+        last, self._last = self._last, t_us
+        if last is None:
+            return 0
+        dt = (t_us - last) % 2**32
+        if dt == 0:
+            return 0  # several packets stamped in one device tick
+        k = round(dt / self.interval_us)
+        if k <= 1:
+            if k == 0:
+                self.interval_us = float(dt)  # the device is faster than we thought
+            else:
+                self.interval_us += (dt - self.interval_us) * self.ADAPT
+            self._streak = 0
+            return 0
+        self._streak += 1
+        if self._streak >= self.STREAK:
+            self.interval_us = float(dt)
+            self._streak = 0
+        return k - 1
 
 
 class PortReader:
@@ -177,7 +216,8 @@ class PortReader:
 
     def _set(self, **changes: object) -> None:
         with self._changed:
-            self._status = self._status._replace(**changes)  # one reference assignment
+            # One reference assignment publishes the whole new status (rule 9).
+            self._status = self._status._replace(**changes)  # type: ignore[arg-type]
             self._changed.notify_all()
 
     def wait_status(
@@ -275,6 +315,10 @@ class PortReader:
         writers = self._writers
         remap = self._remap
         base = self._status  # counters of earlier connections; this parser's are added
+        gaps: dict[int, TimestampGaps] | None = None
+        if self.params.protocol == "yost2":
+            interval_us = 1e6 / self.params.rate_hz
+            gaps = {ident: TimestampGaps(interval_us) for ident in writers}
         bytes_in = 0
         unknown = 0
         last_publish = 0
@@ -306,8 +350,16 @@ class PortReader:
                         unknown += 1
                         continue
                     q = r.q_ref_sensor if remap is None else remap(r.q_ref_sensor)
+                    missed = 0
+                    if gaps is not None and r.device_t_us is not None:
+                        missed = gaps[r[0]].update(r.device_t_us)
                     w.publish(
-                        q, t_ns, r.device_t_us, getattr(r, "accel", None), getattr(r, "gyro", None)
+                        q,
+                        t_ns,
+                        r.device_t_us,
+                        getattr(r, "accel", None),
+                        getattr(r, "gyro", None),
+                        missed=missed,
                     )
                 for ident, reason in parser.rejects:
                     w = writers.get(ident)

@@ -149,6 +149,10 @@ class YostDevice:
         ``None`` follows the host's ``0x52`` interval.
     clock_ns : callable
         Monotonic clock in ns (injectable for tests).
+    stamp : {"schedule", "send"}
+        ``schedule``: each packet is sampled and timestamped at its scheduled time (a real
+        sensor's behaviour; late packets keep their time). ``send``: sampled and stamped when
+        written, so that timestamp-to-arrival measures transport latency (the ingest bench).
 
     Counters: :attr:`sent` (streamed packets per motion row), :attr:`commands` (commands seen,
     in order, as ``(start, logical_id, cmd)``).
@@ -161,7 +165,11 @@ class YostDevice:
         motion: Motion | None = None,
         rate_hz: float | None = None,
         clock_ns: Callable[[], int] = time.monotonic_ns,
+        stamp: str = "schedule",
     ) -> None:
+        if stamp not in ("schedule", "send"):
+            raise ValueError(f"stamp must be 'schedule' or 'send', got {stamp!r}")
+        self.stamp = stamp
         if kind not in ("wired", "dongle"):
             raise ValueError(f"kind must be 'wired' or 'dongle', got {kind!r}")
         if kind == "wired":
@@ -374,7 +382,10 @@ class YostDevice:
         if cmd == y.CMD_START_STREAMING:
             sensor.streaming = True
             sensor.headered = True  # started with F7/F8 would be raw; the driver never does that
-            sensor.next_ns = now + sensor.delay_us * 1000
+            # Start on the device's sampling grid, so sensors with one interval sample together.
+            interval = self._interval_ns(sensor)
+            first = now + sensor.delay_us * 1000
+            sensor.next_ns = self.t0_ns + -(-(first - self.t0_ns) // interval) * interval
             dur = sensor.duration_us
             sensor.stop_ns = None if dur == y.STREAM_DURATION_INFINITE else now + dur * 1000
             return True, b""
@@ -410,8 +421,16 @@ class YostDevice:
             due = [s for s in self.sensors if s.streaming and s.next_ns <= now]
             if not due:
                 return b""
-            q_all = _checked_motion(self.motion, (now - self.t0_ns) * 1e-9, self.n)
-            ts = self._device_time_us(now)
+            send_stamp = self.stamp == "send"
+            motion_at: dict[int, NDArray[np.float64]] = {}
+
+            def orientations(t_ns: int) -> NDArray[np.float64]:
+                q = motion_at.get(t_ns)
+                if q is None:
+                    q = _checked_motion(self.motion, (t_ns - self.t0_ns) * 1e-9, self.n)
+                    motion_at[t_ns] = q
+                return q
+
             out = bytearray()
             dongle = self.kind == "dongle"
             layout = y.HeaderLayout(self.wireless_bits if dongle else self.wired_bits)
@@ -420,10 +439,14 @@ class YostDevice:
                     s.streaming = False
                     continue
                 lid = self._lid_of(s) if dongle else 0
-                payload = self._payload(s, q_all[s.index])
                 interval = self._interval_ns(s)
                 while s.next_ns <= now:
-                    # One packet per interval; missed ones are sent late, not skipped.
+                    # One packet per interval; missed ones are sent late, not skipped. The
+                    # sample is taken (and stamped) at its scheduled time, like a real sensor's,
+                    # unless ``stamp="send"`` asks for the time it is written.
+                    t_sample = now if send_stamp else s.next_ns
+                    payload = self._payload(s, orientations(t_sample)[s.index])
+                    ts = self._device_time_us(t_sample)
                     if s.headered and layout.bits & y.HDR_ECHO:
                         out += y.stream_packet(layout, payload, timestamp_us=ts, logical_id=lid)
                     else:

@@ -23,6 +23,9 @@ import struct
 from collections.abc import Iterable, Sequence
 from typing import NamedTuple
 
+import numpy as np
+from numpy.typing import NDArray
+
 from imumocap.sensors.sample import Quat, Vec3
 
 # ---------------------------------------------------------------------------------------------
@@ -312,7 +315,7 @@ def quat_from_wire(x: float, y: float, z: float, w: float) -> Quat | None:
     return (w / n, x / n, y / n, z / n)
 
 
-def quat_to_wire(q_wxyz: Sequence[float]) -> bytes:
+def quat_to_wire(q_wxyz: Sequence[float] | NDArray[np.float64]) -> bytes:
     """(w, x, y, z) to the 16 wire bytes, big-endian x, y, z, w (for simulators and tests)."""
     w, x, y, z = (float(c) for c in q_wxyz)
     return struct.pack(">4f", x, y, z, w)
