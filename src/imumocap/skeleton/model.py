@@ -32,6 +32,7 @@ of the skeleton is the attention pose (standing straight, arms hanging, facing +
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -107,8 +108,8 @@ class BodyParams:
                 continue
             if isinstance(value, bool) or not isinstance(value, (int, float)):
                 raise BodyParamsError(f"body.{f.name} must be a number, got {value!r}")
-            lo, hi = f.metadata.get("min"), f.metadata.get("max")
-            if not np.isfinite(value) or (lo is not None and value < lo) or value > hi:
+            lo, hi = float(f.metadata["min"]), float(f.metadata["max"])
+            if not np.isfinite(value) or value < lo or value > hi:
                 raise BodyParamsError(
                     f"body.{f.name} = {value!r} m is outside the plausible range [{lo}, {hi}] m"
                 )
@@ -230,8 +231,8 @@ class Skeleton:
     @classmethod
     def from_parts(
         cls,
-        lengths: dict[str, ArrayLike],
-        attach: dict[str, ArrayLike],
+        lengths: Mapping[str, ArrayLike],
+        attach: Mapping[str, ArrayLike],
         *,
         height_m: float,
         ankle_height_m: float,
