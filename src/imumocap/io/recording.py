@@ -180,6 +180,7 @@ class Recording:
             if n < 0 or arr.shape != shape:
                 raise ValueError(f"Recording.{name}: shape {arr.shape}, expected {shape}")
             if arr.flags.writeable:
+                # The caller's own array is copied; one made here (asarray converted) is not.
                 arr = arr.copy() if arr is getattr(self, name) else arr
                 arr.flags.writeable = False
             object.__setattr__(self, name, arr)
@@ -249,13 +250,13 @@ class Recording:
         """The rows where boolean ``mask`` is true (events and header kept)."""
         return replace(
             self,
-            t_s=self.t_s[mask],
-            channel=self.channel[mask],
-            q_ref_sensor=self.q_ref_sensor[mask],
-            seq=self.seq[mask],
-            device_t_us=self.device_t_us[mask],
-            accel=self.accel[mask],
-            gyro=self.gyro[mask],
+            t_s=_frozen(self.t_s[mask]),
+            channel=_frozen(self.channel[mask]),
+            q_ref_sensor=_frozen(self.q_ref_sensor[mask]),
+            seq=_frozen(self.seq[mask]),
+            device_t_us=_frozen(self.device_t_us[mask]),
+            accel=_frozen(self.accel[mask]),
+            gyro=_frozen(self.gyro[mask]),
         )
 
     def samples_for(self, channel: int) -> Recording:
@@ -339,6 +340,12 @@ class Recording:
             accel=(float(a[0]), float(a[1]), float(a[2])) if np.isfinite(a).all() else None,
             gyro=(float(g[0]), float(g[1]), float(g[2])) if np.isfinite(g).all() else None,
         )
+
+
+def _frozen(arr: np.ndarray) -> np.ndarray:
+    """Mark a freshly made array read-only, so :class:`Recording` takes it without a copy."""
+    arr.flags.writeable = False
+    return arr
 
 
 def _per_channel_counter(channel: np.ndarray) -> np.ndarray:
@@ -885,13 +892,13 @@ def read_recording(path: str | os.PathLike[str]) -> Recording:
             (int(ev["t_ns"]) / 1e9, str(ev["kind"]), data_ if isinstance(data_, dict) else {})
         )
     return Recording(
-        t_s=recs["t_ns"] / 1e9,
-        channel=recs["channel"].astype(np.int64),
-        q_ref_sensor=recs["q"].astype(np.float64),
-        seq=recs["seq"].astype(np.int64),
-        device_t_us=recs["device_t_us"].astype(np.int64),
-        accel=recs["accel"].astype(np.float64),
-        gyro=recs["gyro"].astype(np.float64),
+        t_s=_frozen(recs["t_ns"] / 1e9),
+        channel=_frozen(recs["channel"].astype(np.int64)),
+        q_ref_sensor=_frozen(recs["q"].astype(np.float64)),
+        seq=_frozen(recs["seq"].astype(np.int64)),
+        device_t_us=_frozen(recs["device_t_us"].astype(np.int64)),
+        accel=_frozen(recs["accel"].astype(np.float64)),
+        gyro=_frozen(recs["gyro"].astype(np.float64)),
         events=tuple(events),
         header=header,
         skipped_bytes=skipped,
