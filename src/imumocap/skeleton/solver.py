@@ -31,6 +31,8 @@ Array = NDArray[np.float64]
 ANKLE_L = JOINT_INDEX["ankle_l"]
 ANKLE_R = JOINT_INDEX["ankle_r"]
 _ANKLES = (ANKLE_L, ANKLE_R)  # indexed by PLANTED_LEFT (0) / PLANTED_RIGHT (1)
+assert ANKLE_R == ANKLE_L + 1  # both ankles in one slice of the flat joint array
+_ANKLE_SLICE = slice(3 * ANKLE_L, 3 * ANKLE_R + 3)
 _N_OUT = 3 * len(JOINTS)
 
 # Accepted range of |q|^2 (the unit-norm tolerance of quat.check_unit, squared).
@@ -124,7 +126,7 @@ def _check_q(q_world_bone: ArrayLike, leading: tuple[int, ...] | None) -> tuple[
         want = "(..., 10, 4)" if leading is None else str((*leading, N_BONES, 4))
         raise SolverInputError(f"q_world_bone must have shape {want}, got {q.shape}")
     n2 = np.einsum("...i,...i->...", q, q)
-    if not ((n2 >= _N2_LO) & (n2 <= _N2_HI)).all():  # NaN fails both comparisons
+    if not (n2.size and _N2_LO <= n2.min() and n2.max() <= _N2_HI):  # NaN fails comparisons
         quat.check_unit(q, "q_world_bone")  # raises QuaternionError with the offending element
     return q, n2
 
@@ -207,8 +209,9 @@ class FootAnchoredSolver:
         """
         q, n2 = _check_q(q_world_bone, ())
         qn = q / np.sqrt(n2)[:, None]
-        rel = ((qn[:, :, None] * qn[:, None, :]).reshape(N_BONES * 16) @ self._g).reshape(-1, 3)
-        (lx, ly, lz), (rx, ry, rz) = rel[_ANKLES, :].tolist()
+        flat = (qn[:, :, None] * qn[:, None, :]).reshape(N_BONES * 16) @ self._g
+        lx, ly, lz, rx, ry, rz = flat[_ANKLE_SLICE].tolist()
+        rel = flat.reshape(-1, 3)
         a = self._anchor
         d = rz - lz
         if self._planted is None:
