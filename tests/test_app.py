@@ -1,0 +1,350 @@
+"""The whole frame loop on a fake clock and an off-screen target.
+
+The performer is a replayed synthetic suit recording (:func:`imumocap.eval.simulate.simulate` of
+the shipped walk clip, seeded): random sensor headings and mountings, the calibration poses held
+at the default wizard instants (4, 8, 12 s after the first sample), then walking. The app's own
+wizard runs its countdowns on the fake clock and so samples the poses at those instants.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from imumocap import config as config_mod
+from imumocap.app import App, timestamped_path, wizard_phases
+from imumocap.bones import BONE_INDEX, BONES
+from imumocap.calibration.wizard import Phase
+from imumocap.clock import FakeClock, MonotonicClock
+from imumocap.errors import RenderError
+from imumocap.eval.simulate import ErrorModel, sample_motion, simulate
+from imumocap.geometry import quat
+from imumocap.io.recording import Recording, read_recording
+from imumocap.sensors.buffer import LatestSampleBuffer
+from imumocap.sensors.replay import ReplaySource
+
+W, H = 256, 144
+STEP_S = 0.1  # 10 frames per simulated second keeps the whole session quick on llvmpipe
+
+
+# --- no GL needed ----------------------------------------------------------------------------
+
+
+def test_fake_clock_ticks_whole_nanoseconds():
+    c = FakeClock(1 / 30, start_s=2.0)
+    assert c.now_ns() == 2_000_000_000
+    for _ in range(30_000):
+        c.tick()
+    # 30 000 ticks of round(1e9/30) ns: exact integer arithmetic, no drift beyond the rounding.
+    assert c.now_ns() == 2_000_000_000 + 30_000 * 33_333_333
+    assert c() == pytest.approx(c.now_s())
+    c.advance(0.5)
+    assert c.now_s() == pytest.approx(2.0 + 30_000 * 0.033333333 + 0.5, abs=1e-9)
+    with pytest.raises(ValueError):
+        c.advance(-1.0)
+    with pytest.raises(ValueError):
+        FakeClock(-0.1)
+
+
+def test_monotonic_clock_matches_sample_time_base():
+    import time
+
+    c = MonotonicClock()
+    a = time.monotonic_ns()
+    b = c.now_ns()
+    assert 0 <= b - a < 50_000_000
+    assert abs(c.now_s() - b * 1e-9) < 0.05
+
+
+def test_timestamped_path_does_not_overwrite(tmp_path):
+    p1 = timestamped_path(tmp_path, "imumocap", ".png")
+    p1.write_bytes(b"x")
+    p2 = timestamped_path(tmp_path, "imumocap", ".png")
+    assert p2 != p1 and p2.parent == tmp_path and p2.suffix == ".png"
+
+
+# --- GL fixture ------------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def target():
+    from imumocap.render.context import create_offscreen
+
+    try:
+        t = create_offscreen(W, H, samples=4)
+    except RenderError as e:
+        pytest.skip(f"no off-screen OpenGL: {e}")
+    assert t.gl_error() == "GL_NO_ERROR"
+    yield t
+    assert t.gl_error() == "GL_NO_ERROR"
+    t.release()
+
+
+@pytest.fixture(scope="module")
+def session():
+    """A seeded synthetic walk recording (poses at 4/8/12 s, then ~10 s of walking)."""
+    from imumocap.eval import pipeline
+
+    cfg = config_mod.load(None)
+    truth = pipeline.load_motion("walk", 8)
+    sim = simulate(truth.motion, ErrorModel.mild(seed=11), cfg.calibration, cfg.channels)
+    return cfg, sim, sim.to_recording(cfg.channels)
+
+
+def make_app(cfg, rec: Recording, target, tmp_path, **kw):
+    clock = FakeClock(STEP_S)
+    buffer = LatestSampleBuffer([cfg.channels[b] for b in BONES])
+    source = ReplaySource(rec, 1.0, clock, buffer=buffer)
+    app = App(cfg, source, target, clock, record_dir=tmp_path, **kw)
+    return app, clock, source
+
+
+def run_until(app: App, clock: FakeClock, t_s: float) -> None:
+    while clock.now_s() < t_s - 1e-9:
+        app.frame()
+
+
+def angle_deg(a, b) -> np.ndarray:
+    return np.degrees(quat.angle_between(a, b))
+
+
+# --- the whole session -----------------------------------------------------------------------
+
+
+@pytest.mark.gl
+def test_whole_session(session, target, tmp_path):
+    cfg, sim, rec = session
+    app, clock, source = make_app(cfg, rec, target, tmp_path)
+    try:
+        # Calibration: attention, T-pose, attention again, each after a 4 s countdown.
+        run_until(app, clock, 2.0)
+        assert app.wizard_state.phase is Phase.ATTENTION
+        assert app.hud_state is not None and app.hud_state.wizard_pose == "attention"
+        assert app.hud_state.seconds_left == pytest.approx(2.0, abs=STEP_S + 1e-9)
+        assert not app.tracking and app.game_state is None
+        run_until(app, clock, 6.0)
+        assert app.wizard_state.phase is Phase.TPOSE
+        assert app.hud_state.wizard_pose == "tpose"
+        run_until(app, clock, 10.0)
+        assert app.wizard_state.phase is Phase.ATTENTION_FINAL
+        run_until(app, clock, 12.5)
+        assert app.wizard_state.phase is Phase.TRACKING and app.tracking
+        assert wizard_phases(app.wizard_events) == [
+            "attention", "tpose", "attention_final", "tracking"
+        ]  # fmt: skip
+        samples = [(name, t) for kind, name, t in app.wizard_events if kind == "sample"]
+        assert [n for n, _ in samples] == ["attention", "tpose", "attention_final"]
+        # Replay plays the first sample at clock 0: recording time = clock time + origin.
+        t_rec = np.array([t for _, t in samples]) + source.origin_s
+        np.testing.assert_allclose(t_rec, sim.calibration_times(), atol=1e-6)
+        assert app.hud_state.wizard_pose is None  # the wizard panel is gone while tracking
+
+        # Tracking: the avatar walks, and its bones follow the truth (mild suit errors).
+        run_until(app, clock, 15.0)
+        p0 = app.pose.joint("pelvis").copy()
+        errors = []
+        for _ in range(40):  # 4 s of walking
+            app.frame()
+            t = clock.now_s() - STEP_S + source.origin_s  # the frame just drawn
+            q_true = sample_motion(sim.truth.t_s, sim.truth.q_world_bone, np.array([t]))[0]
+            errors.append(angle_deg(app.pose.q_world_bone, q_true))
+        moved_m = float(np.linalg.norm((app.pose.joint("pelvis") - p0)[:2]))
+        assert moved_m > 2.0, f"the avatar walked only {moved_m:.2f} m in 4 s"
+        err = np.array(errors)
+        # Mild errors: 20 deg mountings, 2 deg player yaw, 1 deg pose errors, 0.2 deg noise,
+        # up to 10 ms sample age at 100 Hz while limbs swing at a few hundred deg/s.
+        assert np.median(err) < 3.0, f"median bone error {np.median(err):.1f} deg"
+        assert np.percentile(err, 95) < 6.0, f"95th percentile {np.percentile(err, 95):.1f} deg"
+        assert app.game_state is not None and app.hud_state.score == app.game_state.score
+        assert app.hud_state.fps == pytest.approx(1.0 / STEP_S)
+        assert not any(app.stale), f"stale channels {np.flatnonzero(app.stale)}"
+
+        # R records; C mid-tracking re-runs the wizard while the old calibration keeps tracking.
+        app.press("R")
+        app.frame()
+        assert app.recording and app.hud_state.recording
+        old_cal = app.calibration
+        app.press("C")
+        app.frame()
+        assert app.wizard_state.phase is Phase.ATTENTION
+        assert app.tracking and app.calibration is old_cal
+        assert app.hud_state.wizard_pose == "attention"
+        assert app.hud_state.score is None  # no game during calibration
+        before = app.pose.joint("pelvis").copy()
+        run_until(app, clock, clock.now_s() + 2.0)
+        assert np.linalg.norm((app.pose.joint("pelvis") - before)[:2]) > 0.3
+        assert wizard_phases(app.wizard_events)[4] == "attention"
+        app.press("R")
+        app.frame()
+        assert not app.recording and not app.hud_state.recording
+        path = app.recordings[-1]
+    finally:
+        app.close()
+
+    got = read_recording(path)
+    assert got.complete
+    assert set(got.channels()) == set(cfg.channels.values())
+    assert got.channel_to_bone() == cfg.channel_to_bone()
+    per_channel = np.bincount(got.channel)[list(cfg.channels.values())]
+    # ~2.1 s at 100 Hz per channel (mild model: no dropouts)
+    assert per_channel.min() > 180, per_channel
+    kinds = [k for _t, k, _d in got.events]
+    assert kinds[0] == "calibration"  # recording started while tracking
+    assert ("phase", {"name": "attention"}) in [(k, d) for _t, k, d in got.events]
+    from imumocap.calibration.calibrate import Calibration
+
+    stored = Calibration.from_mapping(got.events[0][2])
+    np.testing.assert_allclose(stored.q_world_ref, old_cal.q_world_ref)
+    # Event times share the samples' time base: the C press lies inside the recorded span.
+    t_phase = next(t for t, k, _d in got.events if k == "phase")
+    assert got.t_s.min() <= t_phase <= got.t_s.max()
+
+
+@pytest.mark.gl
+def test_keys_camera_help_pause_screenshot_quit(session, target, tmp_path):
+    cfg, _sim, rec = session
+    app, clock, _ = make_app(cfg, rec, target, tmp_path, screenshot_dir=tmp_path / "shots")
+    (tmp_path / "shots").mkdir()
+    try:
+        app.frame()
+        assert app.rig.mode == cfg.render.camera == "third_person"
+        modes = []
+        for _ in range(3):
+            app.press("V")
+            app.frame()
+            modes.append(app.hud_state.camera)
+        assert modes == ["first_person", "orbit", "third_person"]
+        app.press("H")
+        app.frame()
+        assert app.hud_state.help_visible
+        app.press("H")
+        app.frame()
+        assert not app.hud_state.help_visible
+
+        from imumocap.render.context import InputEvent
+
+        yaw0 = app.rig.orbit.yaw_deg
+        app.post(InputEvent("mouse_move", dx=20.0, dy=0.0, buttons=1))
+        app.post(InputEvent("scroll", dy=2.0))
+        d0 = app.rig.orbit.distance_m
+        app.frame()
+        assert app.rig.mode == "orbit"
+        assert app.rig.orbit.yaw_deg == pytest.approx((yaw0 - 20.0 * 0.3) % 360.0)
+        assert app.rig.orbit.distance_m == pytest.approx(d0 * 0.9**2)
+        app.post(InputEvent("mouse_move", dx=5.0, dy=0.0, buttons=0))  # no button: no orbit
+        app.frame()
+        assert app.rig.orbit.yaw_deg == pytest.approx((yaw0 - 20.0 * 0.3) % 360.0)
+
+        # Pause freezes the pose (the avatar stands still in attention before calibration too,
+        # so pause while tracking: skip ahead with a stored calibration).
+        run_until(app, clock, 15.0)
+        assert app.tracking
+        app.press("P")
+        app.frame()
+        frozen = app.pose
+        score_t = app._game_t_s
+        run_until(app, clock, clock.now_s() + 1.0)
+        assert app.pose is frozen and app.hud_state.paused
+        assert app._game_t_s == score_t
+        app.press("P")
+        app.frame()
+        assert app.pose is not frozen and not app.paused
+
+        app.press("F12")
+        app.press("S")
+        app.frame()
+        assert len(app.screenshots) == 2
+        from PIL import Image
+
+        for shot in app.screenshots:
+            assert shot.parent == tmp_path / "shots"
+            img = np.asarray(Image.open(shot))
+            assert img.shape == (H, W, 3) and img.std() > 10.0
+
+        app.press("ESCAPE")
+        assert app.run(max_frames=100) == 1 and not app.running
+    finally:
+        app.close()
+
+
+@pytest.mark.gl
+def test_silent_sensor_is_stale_and_keeps_its_last_rotation(session, target, tmp_path):
+    """One sensor goes silent for 1 s while tracking: it is flagged stale (HUD and recording)
+    within stale_after_s, its bone keeps its last rotation, every other bone keeps moving."""
+    cfg, _sim, rec = session
+    ch = cfg.channels["forearm_r"]
+    gap = (rec.channel == ch) & (rec.t_s > 16.0) & (rec.t_s < 17.0)
+    app, clock, _ = make_app(cfg, rec.select(~gap), target, tmp_path)
+    i = BONE_INDEX["forearm_r"]
+    try:
+        run_until(app, clock, 15.9)
+        assert app.tracking and not app.stale.any()
+        app.start_recording(tmp_path / "gap.imurec")
+        run_until(app, clock, 16.0 + cfg.sensors.stale_after_s + STEP_S + 1e-6)
+        assert app.stale[i] and app.stale.sum() == 1
+        assert app.hud_state.sensors[i].stale and app.hud_state.sensors[i].name == f"{ch} forearm_r"
+        q_frozen = app.pose.q_world_bone[i].copy()
+        q_other = app.pose.q_world_bone.copy()
+        run_until(app, clock, 16.8)
+        np.testing.assert_array_equal(app.pose.q_world_bone[i], q_frozen)
+        moved = angle_deg(app.pose.q_world_bone, q_other)
+        assert np.delete(moved, i).max() > 5.0
+        run_until(app, clock, 17.3)
+        assert not app.stale.any()
+        app.stop_recording()
+    finally:
+        app.close()
+    got = read_recording(tmp_path / "gap.imurec")
+    ev = [(k, d["channel"]) for _t, k, d in got.events if k in ("disconnect", "reconnect")]
+    assert ev == [("disconnect", ch), ("reconnect", ch)]
+
+
+@pytest.mark.gl
+def test_schedule_drives_the_wizard_and_stored_calibration_tracks_at_once(
+    session, target, tmp_path
+):
+    cfg, sim, rec = session
+    from imumocap.calibration.wizard import ScheduledRun
+
+    origin = float(rec.t_s.min())
+    run = ScheduledRun("full", 0.0, tuple(t - origin for t in sim.calibration_times()))
+    short = dataclasses.replace(
+        cfg, calibration=dataclasses.replace(cfg.calibration, countdown_s=1.0)
+    )
+    app, clock, source = make_app(short, rec, target, tmp_path, schedule=[run])
+    try:
+        run_until(app, clock, 13.0)
+        samples = [t for kind, _n, t in app.wizard_events if kind == "sample"]
+        # The schedule's times win over the 1 s countdown.
+        np.testing.assert_allclose(
+            np.array(samples) + source.origin_s, sim.calibration_times(), atol=1e-6
+        )
+        cal = app.calibration
+        assert cal is not None
+    finally:
+        app.close()
+    app2, clock2, _ = make_app(cfg, rec, target, tmp_path, calibration=cal)
+    try:
+        app2.frame()
+        assert app2.tracking and app2.wizard_state.phase is Phase.TRACKING
+        assert app2.wizard_events == []
+        app2.press("Y")  # heading-only recalibration: one attention countdown
+        app2.frame()
+        assert app2.wizard_state.phase is Phase.HEADING
+        run_until(app2, clock2, cfg.calibration.countdown_s + 2 * STEP_S)
+        assert wizard_phases(app2.wizard_events) == ["heading", "tracking"]
+        assert app2.calibration is not cal
+    finally:
+        app2.close()
+    app3, _clock3, _ = make_app(cfg, rec, target, tmp_path, start_wizard=False)
+    try:
+        app3.frame()
+        assert app3.wizard_state.phase is Phase.IDLE
+        app3.press("Y")  # nothing to re-align yet: the full wizard runs
+        app3.frame()
+        assert app3.wizard_state.phase is Phase.ATTENTION
+        assert "full calibration" in app3.messages[-1]
+    finally:
+        app3.close()
