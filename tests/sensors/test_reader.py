@@ -224,3 +224,19 @@ def test_lost_packets_show_as_sequence_gaps(waiter_for):
     assert st0.seq_gaps == 0
     assert st1.seq_gaps >= 9
     assert st1.seq_gaps <= dev.n1 // 10 + 1
+
+
+def test_an_unexpected_error_is_reported_and_retried(monkeypatch):
+    """A bug in a parser must not kill the reader thread silently."""
+    calls = []
+
+    def broken_feed(self, data):
+        calls.append(len(data))
+        raise ZeroDivisionError("parser bug")
+
+    monkeypatch.setattr(y.StreamParser, "feed", broken_feed)
+    buf = LatestSampleBuffer([1])
+    with PortReader(PortParams(url="yostsim://wired", channel=1), buf, reconnect_max_s=0.1) as r:
+        st = r.wait_status(lambda s: s.failures >= 2)
+    assert st is not None
+    assert st.error == "unexpected ZeroDivisionError: parser bug"

@@ -241,7 +241,11 @@ class LatestSampleBuffer:
             del self._writers[writer.channel]
 
     def snapshot(self) -> Snapshot:
-        """All slots at once, without locks. Each slot is an immutable tuple."""
+        """All slots at once, without locks. Each slot is an immutable tuple.
+
+        Samples and stats are copied one after the other, so a channel's stats may be one
+        sample behind its sample; each item is whole, never a mixture of two updates.
+        """
         # tuple(list) copies under the GIL in one C call; each item is itself immutable.
         return Snapshot(
             self.channels, tuple(self._samples), tuple(self._stats), time.monotonic_ns()

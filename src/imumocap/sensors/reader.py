@@ -251,12 +251,16 @@ class PortReader:
                 self.streaming.set()
                 backoff = RECONNECT_MIN_S
                 self._pump(port, parser, backlog)
-            except (DeviceError, serial.SerialException, OSError) as e:
+            except Exception as e:
+                # Expected: DeviceError, SerialException, OSError. Anything else is a bug, but
+                # it must not kill the thread and freeze the channels silently: report, retry.
+                expected = isinstance(e, (DeviceError, serial.SerialException, OSError))
+                text = transports.one_line(e)
                 self.streaming.clear()
                 failed_before = True
                 self._set(
                     state="error",
-                    error=transports.one_line(e),
+                    error=text if expected else f"unexpected {type(e).__name__}: {text}",
                     failures=self._status.failures + 1,
                 )
             finally:
