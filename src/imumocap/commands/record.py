@@ -34,7 +34,7 @@ POLL_S = 0.1
 STATUS_PERIOD_S = 1.0
 
 
-def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg,unused-ignore]
     p = sub.add_parser(
         "record",
         help="record the sensors (or a simulator) to a file, headless",

@@ -24,7 +24,7 @@ import io
 import math
 import os
 import warnings
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -123,11 +123,9 @@ def _fast_parse(
     source: Any, names: Sequence[str], skiprows: int, converters: bool
 ) -> np.ndarray | None:
     """The table via numpy's C parser, or None if it refuses the file."""
-    conv = (
-        {i: _nan_if_empty for i, n in enumerate(names) if n in OPTIONAL_COLUMNS}
-        if converters
-        else None
-    )
+    conv: dict[int | str, Callable[[str], Any]] | None = None
+    if converters:
+        conv = {i: _nan_if_empty for i, n in enumerate(names) if n in OPTIONAL_COLUMNS}
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # "input contained no data" for an empty stream
