@@ -13,6 +13,7 @@ from imumocap.errors import ImuMocapError, ParseError, RecordingError
 from imumocap.geometry import quat
 from imumocap.motion.deepmimic import (
     SHIPPED_CLIPS,
+    Motion,
     MotionError,
     close_cycle,
     load_deepmimic,
@@ -263,3 +264,10 @@ def test_bad_rigs_are_parse_errors(tmp_path):
     broken = text.replace('xyz = "0.000000 -1.686184 0.000000"', 'xyz = "0 oops 0"', 1)
     with pytest.raises(ParseError, match="right_knee"):
         skeleton_from_rig(write(tmp_path, broken, "c.urdf"))
+
+
+def test_motion_checks_its_shapes(walk):
+    with pytest.raises(MotionError, match="q_world_bone"):
+        Motion(walk.t_s, walk.q_world_bone[:-1], walk.p_world_root, "x", True)
+    with pytest.raises(MotionError, match="p_world_root"):
+        Motion(walk.t_s, walk.q_world_bone, walk.p_world_root[:, :2], "x", True)

@@ -97,6 +97,18 @@ class Motion:
     name: str
     loop: bool
 
+    def __post_init__(self) -> None:
+        n = np.shape(self.t_s)[0] if np.ndim(self.t_s) == 1 else -1
+        if n < 1 or np.shape(self.q_world_bone) != (n, N_BONES, 4):
+            raise MotionError(
+                f"Motion needs t_s (T,) and q_world_bone (T, 10, 4), got {np.shape(self.t_s)} "
+                f"and {np.shape(self.q_world_bone)}"
+            )
+        if np.shape(self.p_world_root) != (n, 3):
+            raise MotionError(
+                f"Motion needs p_world_root ({n}, 3), got {np.shape(self.p_world_root)}"
+            )
+
     def __len__(self) -> int:
         return int(self.t_s.shape[0])
 
