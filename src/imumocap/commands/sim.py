@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import argparse
+import signal
 import threading
+from types import FrameType
 
 from imumocap.errors import DeviceError
 from imumocap.sensors import simulators
@@ -46,8 +48,15 @@ def _device(args: argparse.Namespace) -> simulators.YostDevice | simulators.Line
         raise DeviceError(f"sim {args.kind}: {e}") from None
 
 
+def _interrupt(signum: int, frame: FrameType | None) -> None:
+    raise KeyboardInterrupt
+
+
 def run(args: argparse.Namespace) -> int:
     device = _device(args)
+    if threading.current_thread() is threading.main_thread():
+        # A terminated simulator cleans up its pty and link like one stopped with Ctrl-C.
+        signal.signal(signal.SIGTERM, _interrupt)
     with simulators.PtyServer(device) as server:
         n = device.n
         if args.kind == "yost-dongle":
