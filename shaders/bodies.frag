@@ -11,7 +11,7 @@ out vec4 f_colour;
 
 void main() {
     vec3 n = normalize(v_normal_world);
-    vec3 base = pow(v_colour.rgb, vec3(2.2));
+    vec3 base = v_colour.rgb * v_colour.rgb;   // display -> linear (gamma 2)
     vec3 lit = shade(base, v_colour.a, v_material.y, n, v_pos_world, v_pos_light);
     lit = mix(lit, base * 2.5, clamp(v_material.x, 0.0, 1.0));
     f_colour = vec4(to_display(lit), 1.0);

@@ -18,15 +18,10 @@ float light_visibility(vec4 pos_light, float n_dot_l) {
     if (any(lessThan(uvz.xy, vec2(0.0))) || any(greaterThan(uvz.xy, vec2(1.0))) || uvz.z > 1.0) {
         return 1.0;
     }
-    // Slope-scaled bias against acne; four bilinear-compare taps give a soft 3x3-texel edge.
+    // Slope-scaled bias against acne; one bilinear-compare tap (2x2 texels, hardware PCF)
+    // keeps the edge soft at the cost of a single texture fetch.
     float bias = (1.5 + 3.0 * (1.0 - clamp(n_dot_l, 0.0, 1.0))) * u_shadow_texel;
-    float z = uvz.z - bias;
-    float o = 0.5 * u_shadow_texel;
-    float s = texture(u_shadow_map, vec3(uvz.xy + vec2(-o, -o), z));
-    s += texture(u_shadow_map, vec3(uvz.xy + vec2(o, -o), z));
-    s += texture(u_shadow_map, vec3(uvz.xy + vec2(-o, o), z));
-    s += texture(u_shadow_map, vec3(uvz.xy + vec2(o, o), z));
-    return s * 0.25;
+    return texture(u_shadow_map, vec3(uvz.xy, uvz.z - bias));
 }
 
 // Blinn-Phong with a metallic term: metals tint their highlight and reflect a fake environment
@@ -38,12 +33,20 @@ vec3 shade(vec3 base, float metal, float shininess, vec3 n, vec3 p_world, vec4 p
     }
     vec3 l = u_light_dir_world;
     float n_dot_l = dot(n, l);
+#ifdef SELF_SHADOW
     float vis = light_visibility(pos_light, n_dot_l);
+#else
+    float vis = 1.0;
+#endif
     vec3 h = normalize(l + v);
     float diffuse = max(n_dot_l, 0.0) * vis;
-    float spec = pow(max(dot(n, h), 0.0), shininess) * (shininess + 8.0) / 25.0 * vis;
+    // Schlick's rational stand-in for pow(n.h, shininess) (no exp/log per pixel).
+    float nh = max(dot(n, h), 0.0);
+    float spec = nh / (shininess - shininess * nh + nh) * (shininess + 8.0) / 25.0 * vis;
     vec3 f0 = mix(vec3(0.04), base, metal);
-    float fresnel = pow(1.0 - max(dot(n, v), 0.0), 5.0);
+    float fv = 1.0 - max(dot(n, v), 0.0);
+    float fv2 = fv * fv;
+    float fresnel = fv2 * fv2 * fv;
     vec3 ambient = mix(u_ground_colour, u_sky_colour, 0.5 + 0.5 * n.z);
     vec3 r = reflect(-v, n);
     vec3 env = mix(u_ground_colour, u_sky_colour * 1.6, smoothstep(-0.25, 0.35, r.z));
@@ -54,7 +57,7 @@ vec3 shade(vec3 base, float metal, float shininess, vec3 n, vec3 p_world, vec4 p
 }
 
 vec3 to_display(vec3 linear) {
-    // Simple filmic-ish roll-off, then gamma 2.2.
-    vec3 c = linear / (1.0 + 0.35 * linear);
-    return pow(clamp(c, 0.0, 1.0), vec3(1.0 / 2.2));
+    // Soft roll-off of highlights, then gamma 2 (sqrt is much cheaper than pow on a software
+    // rasteriser and indistinguishable here).
+    return sqrt(clamp(linear / (1.0 + 0.3 * linear), 0.0, 1.0));
 }

@@ -24,6 +24,8 @@ from numpy.typing import NDArray
 from imumocap.errors import RenderError
 
 HEADLESS_HINT = "run headless instead: imumocap replay REC --headless --frames DIR"
+#: GL_RENDERER substrings of CPU rasterisers, where multisampling triples the frame time.
+SOFTWARE_RENDERERS = ("llvmpipe", "softpipe", "swrast", "software rasterizer")
 
 
 class RenderTarget:
@@ -36,17 +38,39 @@ class RenderTarget:
     samples : multisample count actually in use (0 = none)
     """
 
-    def __init__(self, ctx: Any, width: int, height: int, samples: int) -> None:
+    def __init__(
+        self, ctx: Any, width: int, height: int, samples: int, software_samples: int | None = None
+    ) -> None:
         self.ctx = ctx
+        renderer = str(ctx.info.get("GL_RENDERER", ""))
+        #: True on a CPU rasteriser (Mesa llvmpipe, softpipe, swrast).
+        self.software = any(k in renderer.lower() for k in SOFTWARE_RENDERERS)
+        if self.software and software_samples is not None:
+            samples = software_samples
         self.requested_samples = int(samples)
         self.samples = 0
         self.size = (0, 0)
         self._draw_fbo: Any = None
         self._resolve_fbo: Any = None
+        self._resolve_prog: Any = None
         self._owned: list[Any] = []
         self._allocate(int(width), int(height))
 
     # -- framebuffers ---------------------------------------------------------------------
+    def _programs(self) -> None:
+        from imumocap.render.scene import load_shader
+
+        if self._resolve_prog is None:
+            vert = load_shader("fullscreen.vert")
+            self._resolve_prog = self.ctx.program(
+                vertex_shader=vert, fragment_shader=load_shader("resolve.frag")
+            )
+            self._copy_prog = self.ctx.program(
+                vertex_shader=vert, fragment_shader=load_shader("copy.frag")
+            )
+            self._resolve_vao = self.ctx.vertex_array(self._resolve_prog, [])
+            self._copy_vao = self.ctx.vertex_array(self._copy_prog, [])
+
     def _allocate(self, width: int, height: int) -> None:
         if width < 1 or height < 1:
             raise RenderError(f"render target size must be positive, got {width}x{height}")
@@ -54,16 +78,20 @@ class RenderTarget:
             obj.release()
         self._owned = []
         ctx = self.ctx
-        colour = ctx.renderbuffer((width, height), 4)
+        self._programs()
+        self._colour = ctx.texture((width, height), 4)
         depth = ctx.depth_renderbuffer((width, height))
-        self._resolve_fbo = ctx.framebuffer(color_attachments=[colour], depth_attachment=depth)
-        self._owned += [self._resolve_fbo, colour, depth]
+        self._resolve_fbo = ctx.framebuffer(
+            color_attachments=[self._colour], depth_attachment=depth
+        )
+        self._owned += [self._resolve_fbo, self._colour, depth]
         self._draw_fbo = self._resolve_fbo
+        self._ms_colour = None
         self.samples = 0
         want = min(self.requested_samples, int(getattr(ctx, "max_samples", 0)))
         if want > 1:
             try:
-                ms_colour = ctx.renderbuffer((width, height), 4, samples=want)
+                ms_colour = ctx.texture((width, height), 4, samples=want)
                 ms_depth = ctx.depth_renderbuffer((width, height), samples=want)
                 ms_fbo = ctx.framebuffer(color_attachments=[ms_colour], depth_attachment=ms_depth)
             except Exception:  # the driver refused multisampling: draw single-sampled
@@ -71,6 +99,7 @@ class RenderTarget:
             else:
                 self._owned += [ms_fbo, ms_colour, ms_depth]
                 self._draw_fbo = ms_fbo
+                self._ms_colour = ms_colour
                 self.samples = want
         self.size = (width, height)
 
@@ -90,8 +119,27 @@ class RenderTarget:
 
     def resolve(self) -> None:
         """Finish a frame: resolve the multisampled image into the readable framebuffer."""
-        if self._draw_fbo is not self._resolve_fbo:
-            self.ctx.copy_framebuffer(self._resolve_fbo, self._draw_fbo)
+        if self._ms_colour is None:
+            return
+        import moderngl
+
+        self._resolve_fbo.use()
+        self.ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE | moderngl.BLEND)
+        self._ms_colour.use(location=0)
+        self._resolve_prog["u_colour"].value = 0
+        self._resolve_prog["u_samples"].value = self.samples
+        self._resolve_vao.render(moderngl.TRIANGLES, vertices=3)
+
+    def _copy_to(self, fbo: Any) -> None:
+        """Draw the resolved image into ``fbo`` (same size), texel for pixel."""
+        import moderngl
+
+        fbo.use()
+        self.ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE | moderngl.BLEND)
+        self._colour.use(location=0)
+        if "u_colour" in self._copy_prog:
+            self._copy_prog["u_colour"].value = 0
+        self._copy_vao.render(moderngl.TRIANGLES, vertices=3)
 
     # -- read back ------------------------------------------------------------------------
     def read_pixels(self) -> NDArray[np.uint8]:
@@ -117,6 +165,10 @@ class RenderTarget:
         for obj in self._owned:
             obj.release()
         self._owned = []
+        if self._resolve_prog is not None:
+            for obj in (self._resolve_vao, self._copy_vao, self._resolve_prog, self._copy_prog):
+                obj.release()
+            self._resolve_prog = None
 
     def __enter__(self) -> RenderTarget:
         return self
@@ -133,8 +185,14 @@ class OffscreenTarget(RenderTarget):
         self.ctx.release()
 
 
-def create_offscreen(width: int, height: int, samples: int = 4) -> OffscreenTarget:
+def create_offscreen(
+    width: int, height: int, samples: int = 4, software_samples: int | None = None
+) -> OffscreenTarget:
     """An off-screen render target of ``width`` x ``height`` pixels on EGL.
+
+    ``samples`` is the multisample count wanted (capped to what the context offers; 0 or 1 =
+    none); ``software_samples``, when given, replaces it on a CPU rasteriser (pass
+    ``RenderParams.software_samples``). :attr:`RenderTarget.samples` tells what is in use.
 
     Raises
     ------
@@ -147,7 +205,7 @@ def create_offscreen(width: int, height: int, samples: int = 4) -> OffscreenTarg
         ctx = moderngl.create_standalone_context(require=330, backend="egl")
     except Exception as e:
         raise RenderError(f"no off-screen OpenGL 3.3 context (EGL): {e}".splitlines()[0]) from e
-    return OffscreenTarget(ctx, width, height, samples)
+    return OffscreenTarget(ctx, width, height, samples, software_samples)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -201,14 +259,16 @@ def _key_name(glfw: Any, key: int) -> str:
 class WindowTarget(RenderTarget):
     """A resizable glfw window. Draw with a Renderer, then :meth:`swap_buffers`."""
 
-    def __init__(self, glfw: Any, window: Any, ctx: Any, samples: int) -> None:
+    def __init__(
+        self, glfw: Any, window: Any, ctx: Any, samples: int, software_samples: int | None
+    ) -> None:
         self._glfw = glfw
         self.window = window
         self.events: deque[InputEvent] = deque()
         self._cursor: tuple[float, float] | None = None
         self._buttons = 0
         fb_w, fb_h = glfw.get_framebuffer_size(window)
-        super().__init__(ctx, max(fb_w, 1), max(fb_h, 1), samples)
+        super().__init__(ctx, max(fb_w, 1), max(fb_h, 1), samples, software_samples)
         glfw.set_key_callback(window, self._on_key)
         glfw.set_cursor_pos_callback(window, self._on_cursor)
         glfw.set_mouse_button_callback(window, self._on_button)
@@ -263,7 +323,7 @@ class WindowTarget(RenderTarget):
 
     def present(self) -> None:
         """Copy the resolved frame to the window's back buffer (without swapping)."""
-        self.ctx.copy_framebuffer(self.ctx.screen, self._resolve_fbo)
+        self._copy_to(self.ctx.screen)
 
     def read_screen(self) -> NDArray[np.uint8]:
         """The window's back buffer ``(H, W, 3)`` uint8 after :meth:`present` (for tests)."""
@@ -286,9 +346,16 @@ class WindowTarget(RenderTarget):
 
 
 def create_window(
-    width: int, height: int, title: str = "imumocap", vsync: bool = True, samples: int = 4
+    width: int,
+    height: int,
+    title: str = "imumocap",
+    vsync: bool = True,
+    samples: int = 4,
+    software_samples: int | None = None,
 ) -> WindowTarget:
     """Open a resizable glfw window with an OpenGL 3.3 core context (main thread only).
+
+    ``samples`` and ``software_samples`` as in :func:`create_offscreen`.
 
     Raises
     ------
@@ -323,4 +390,4 @@ def create_window(
         glfw.destroy_window(window)
         glfw.terminate()
         raise RenderError(f"no OpenGL 3.3 in the window ({e}); {HEADLESS_HINT}") from e
-    return WindowTarget(glfw, window, ctx, samples)
+    return WindowTarget(glfw, window, ctx, samples, software_samples)

@@ -95,8 +95,8 @@ def room(
     """
     w, b, f, h = half_width_m, back_m, front_m, wall_height_m
     floor_c = (0.40, 0.41, 0.44)
-    wall_c = (0.40, 0.44, 0.52)
-    front_c = (0.30, 0.32, 0.38)
+    wall_c = (0.50, 0.54, 0.62)
+    front_c = (0.40, 0.43, 0.50)
     parts = [
         _quad(np.array([[-w, -b, 0], [w, -b, 0], [w, f, 0], [-w, f, 0]]), (0, 0, 1), floor_c, 1.0),
         # left wall (x = -w) faces +X
@@ -113,8 +113,8 @@ def room(
         _quad(
             np.array([[-w, -b, h], [-w, f, h], [w, f, h], [w, -b, h]]),
             (0, 0, -1),
-            (0.2, 0.21, 0.24),
-            0.0,
+            (0.62, 0.64, 0.70),
+            0.6,
         ),
         # front wall (y = +f) faces -Y
         _quad(np.array([[w, f, 0], [-w, f, 0], [-w, f, h], [w, f, h]]), (0, -1, 0), front_c, 0.0),

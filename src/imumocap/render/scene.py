@@ -42,6 +42,8 @@ Array = NDArray[np.float64]
 #: emission, shininess and two spare (4).
 INSTANCE_FLOATS = 28
 MAX_INSTANCES = 1024
+BOX_SEGMENTS = 1
+SPHERE_SEGMENTS = 2
 
 # Robot palette (display-space RGB) and material (metalness, shininess).
 STEEL = (0.74, 0.76, 0.80)
@@ -59,6 +61,8 @@ LIGHT = (1.35, 1.28, 1.15)
 #: shadow falls ahead of it where every camera sees it.
 LIGHT_DIR_WORLD: Array = np.array([0.30, -0.45, 1.0]) / np.linalg.norm([0.30, -0.45, 1.0])
 CLEAR_COLOUR = (0.10, 0.11, 0.13, 1.0)
+#: Floor brightness left in full shadow (display-space factor).
+SHADOW_TONE = 0.5
 
 
 class Piece(NamedTuple):
@@ -153,6 +157,12 @@ class Bodies:
         if not self.rows:
             return np.zeros((0, INSTANCE_FLOATS), dtype=np.float32)
         return np.asarray(self.rows, dtype=np.float32)
+
+
+def is_sphere(rows: NDArray[np.floating]) -> NDArray[np.bool_]:
+    """Rows whose rounded box is a sphere (equal half extents, radius equal to them)."""
+    he = rows[:, 16:19]
+    return (np.ptp(he, axis=1) < 1e-7) & (np.abs(rows[:, 19] - he[:, 0]) < 1e-7)
 
 
 def body_corners_world(rows: NDArray[np.floating]) -> Array:
@@ -317,20 +327,59 @@ def game_bodies(game_view: Any, out: Bodies) -> None:
                     metal=0.0, emission=1.0)  # fmt: skip
 
 
+def shadow_patch_world(rows: NDArray[np.floating], light_vp: Array) -> Array | None:
+    """Floor quad ``(4, 3)`` (triangle-strip order) that holds the shadow of ``rows``.
+
+    Every box corner is projected along the light onto the floor (z = 0); the quad is their
+    bounding rectangle plus a margin for the soft edge, clipped to the shadow map's square.
+    None when nothing casts a shadow there.
+    """
+    if rows.shape[0] == 0:
+        return None
+    corners = body_corners_world(rows).reshape(-1, 3)
+    corners = corners[corners[:, 2] > -1e-6]
+    if corners.shape[0] == 0:
+        return None
+    ground = corners[:, :2] - corners[:, 2:3] / LIGHT_DIR_WORLD[2] * LIGHT_DIR_WORLD[:2]
+    lo = ground.min(axis=0) - 0.08
+    hi = ground.max(axis=0) + 0.08
+    # The shadow map's square on the floor: invert the light matrix at its four corners.
+    inv = np.linalg.inv(light_vp)
+    square = []
+    for x, y in ((-1, -1), (1, -1), (-1, 1), (1, 1)):
+        a = inv @ np.array([x, y, -1.0, 1.0])
+        b = inv @ np.array([x, y, 1.0, 1.0])
+        a, b = a[:3] / a[3], b[:3] / b[3]
+        t = a[2] / (a[2] - b[2])
+        square.append(a + t * (b - a))
+    sq = np.asarray(square)[:, :2]
+    lo = np.maximum(lo, sq.min(axis=0))
+    hi = np.minimum(hi, sq.max(axis=0))
+    if np.any(hi <= lo):
+        return None
+    return np.array([[lo[0], lo[1], 0.0], [hi[0], lo[1], 0.0], [lo[0], hi[1], 0.0],
+                     [hi[0], hi[1], 0.0]])  # fmt: skip
+
+
 # ---------------------------------------------------------------------------------------------
 # GL side
 
 _INCLUDE = re.compile(r'^#include "([^"]+)"\s*$', re.MULTILINE)
 
 
-def load_shader(name: str) -> str:
-    """Source of ``shaders/<name>`` with ``#include "file"`` lines expanded (one level)."""
+def load_shader(name: str, defines: Sequence[str] = ()) -> str:
+    """Source of ``shaders/<name>`` with ``#include "file"`` lines expanded (one level) and
+    ``#define NAME`` lines for ``defines`` inserted after the ``#version`` line."""
     folder = data_path("shaders")
     try:
         text = (folder / name).read_text()
-        return _INCLUDE.sub(lambda m: (folder / m.group(1)).read_text(), text)
+        text = _INCLUDE.sub(lambda m: (folder / m.group(1)).read_text(), text)
     except OSError as e:
         raise RenderError(f"cannot read shader {name} in {folder}: {e}") from e
+    if defines:
+        head, _, rest = text.partition("\n")
+        text = head + "\n" + "".join(f"#define {d}\n" for d in defines) + rest
+    return text
 
 
 def _set(prog: Any, name: str, value: Any) -> None:
@@ -342,9 +391,12 @@ def _set(prog: Any, name: str, value: Any) -> None:
             prog[name].value = value
 
 
-def _program(ctx: Any, vert: str, frag: str) -> Any:
+def _program(ctx: Any, vert: str, frag: str, defines: Sequence[str] = ()) -> Any:
     try:
-        return ctx.program(vertex_shader=load_shader(vert), fragment_shader=load_shader(frag))
+        return ctx.program(
+            vertex_shader=load_shader(vert, defines),
+            fragment_shader=load_shader(frag, defines),
+        )
     except RenderError:
         raise
     except Exception as e:
@@ -374,33 +426,50 @@ class Renderer:
         ctx = self.ctx
         self._mgl = moderngl
 
-        self.prog_bodies = _program(ctx, "bodies.vert", "bodies.frag")
+        shadows = int(self.params.shadow_map_px) > 0
+        self.self_shadow = shadows and bool(self.params.self_shadow)
+        self.prog_bodies = _program(
+            ctx, "bodies.vert", "bodies.frag", ("SELF_SHADOW",) if self.self_shadow else ()
+        )
+        self.prog_overlay = _program(ctx, "shadow_overlay.vert", "shadow_overlay.frag")
+        self.overlay_vbo = ctx.buffer(reserve=4 * 3 * 4, dynamic=True)
+        self.vao_overlay = ctx.vertex_array(self.prog_overlay, [(self.overlay_vbo, "3f", "in_pos")])
         self.prog_room = _program(ctx, "room.vert", "room.frag")
         self.prog_shadow = _program(ctx, "shadow.vert", "shadow.frag")
 
-        box_v, box_i = meshes.rounded_box(4)
-        self.box_vbo = ctx.buffer(box_v.tobytes())
-        self.box_ibo = ctx.buffer(box_i.tobytes())
-        self.inst_vbo = ctx.buffer(reserve=MAX_INSTANCES * INSTANCE_FLOATS * 4, dynamic=True)
+        # Two tessellations of the one rounded-box mesh: boxes only round their (small) edges,
+        # so one 45-degree bevel per edge with smooth normals suffices; spheres show their whole
+        # outline and get two segments per 45 degrees. llvmpipe transforms vertices on one
+        # thread, so the triangle count sets the cost of both the main and the shadow pass.
+        self._groups: list[dict[str, Any]] = []
         inst_names = ("i_model0", "i_model1", "i_model2", "i_model3", "i_extent")
-        self.vao_bodies = ctx.vertex_array(
-            self.prog_bodies,
-            [
-                (self.box_vbo, "3f 3f", "in_corner", "in_normal"),
-                (self.inst_vbo, "4f 4f 4f 4f 4f 4f 4f/i", *inst_names, "i_colour", "i_material"),
-            ],
-            index_buffer=self.box_ibo,
-            index_element_size=4,
-        )
-        self.vao_shadow = ctx.vertex_array(
-            self.prog_shadow,
-            [
-                (self.box_vbo, "3f 3f", "in_corner", "in_normal"),
-                (self.inst_vbo, "4f 4f 4f 4f 4f 32x/i", *inst_names),
-            ],
-            index_buffer=self.box_ibo,
-            index_element_size=4,
-        )
+        for segments in (BOX_SEGMENTS, SPHERE_SEGMENTS):
+            mesh_v, mesh_i = meshes.rounded_box(segments)
+            g: dict[str, Any] = {
+                "vbo": ctx.buffer(mesh_v.tobytes()),
+                "ibo": ctx.buffer(mesh_i.tobytes()),
+                "inst": ctx.buffer(reserve=MAX_INSTANCES * INSTANCE_FLOATS * 4, dynamic=True),
+                "n": 0,
+            }
+            g["vao"] = ctx.vertex_array(
+                self.prog_bodies,
+                [
+                    (g["vbo"], "3f 3f", "in_corner", "in_normal"),
+                    (g["inst"], "4f 4f 4f 4f 4f 4f 4f/i", *inst_names, "i_colour", "i_material"),
+                ],
+                index_buffer=g["ibo"],
+                index_element_size=4,
+            )
+            g["vao_shadow"] = ctx.vertex_array(
+                self.prog_shadow,
+                [
+                    (g["vbo"], "3f 3f", "in_corner", "in_normal"),
+                    (g["inst"], "4f 4f 4f 4f 4f 32x/i", *inst_names),
+                ],
+                index_buffer=g["ibo"],
+                index_element_size=4,
+            )
+            self._groups.append(g)
         room = meshes.room()
         self.room_vbo = ctx.buffer(room.tobytes())
         self.vao_room = ctx.vertex_array(
@@ -419,7 +488,8 @@ class Renderer:
             self.shadow_tex.repeat_y = False
             self.shadow_fbo = ctx.framebuffer(depth_attachment=self.shadow_tex)
 
-        for prog in (self.prog_bodies, self.prog_room):
+        _set(self.prog_overlay, "u_shadow_tone", SHADOW_TONE)
+        for prog in (self.prog_bodies, self.prog_room, self.prog_overlay):
             _set(prog, "u_light_dir_world", tuple(LIGHT_DIR_WORLD))
             _set(prog, "u_light_colour", LIGHT)
             _set(prog, "u_sky_colour", SKY)
@@ -476,10 +546,14 @@ class Renderer:
             raise RenderError(f"pose arrays have shapes {q.shape} and {p.shape}, not (10,4),(15,3)")
         bodies = avatar_bodies(q, p, self.dims)
         game_bodies(game_view, bodies)
-        rows = bodies.array()[:MAX_INSTANCES]
+        rows = bodies.array()
+        sphere = is_sphere(rows)
+        for g, pick in zip(self._groups, (~sphere, sphere), strict=True):
+            part = rows[pick][:MAX_INSTANCES]
+            g["n"] = int(part.shape[0])
+            if g["n"]:
+                g["inst"].write(part.tobytes())
         self.last_bodies = bodies
-        n = int(rows.shape[0])
-        self.inst_vbo.write(rows.tobytes())
         self.draw_calls = 0
 
         light_vp = self.light_view_projection(p)
@@ -493,8 +567,10 @@ class Renderer:
             self.shadow_fbo.clear(depth=1.0)
             _set(self.prog_shadow, "u_light_view_proj", to_gl(light_vp))
             ctx.disable(mgl.CULL_FACE)
-            self.vao_shadow.render(instances=n)
-            self.draw_calls += 1
+            for g in self._groups:
+                if g["n"]:
+                    g["vao_shadow"].render(instances=g["n"])
+                    self.draw_calls += 1
             ctx.enable(mgl.CULL_FACE)
             self.shadow_tex.use(location=0)
 
@@ -502,15 +578,30 @@ class Renderer:
         fbo.use()
         fbo.clear(*CLEAR_COLOUR, depth=1.0)
         eye = tuple(float(x) for x in camera.eye_world)
-        for prog in (self.prog_room, self.prog_bodies):
+        for prog in (self.prog_room, self.prog_bodies, self.prog_overlay):
             _set(prog, "u_view_proj", to_gl(view_proj))
             _set(prog, "u_light_view_proj", to_gl(light_vp))
             _set(prog, "u_eye_world", eye)
+        # Bodies first: the room behind them then fails the early depth test, which saves
+        # its (full-screen) fragment work where the avatar covers it.
+        for g in self._groups:
+            if g["n"]:
+                g["vao"].render(instances=g["n"])
+                self.draw_calls += 1
         ctx.disable(mgl.CULL_FACE)  # walls are seen from both sides
         self.vao_room.render()
-        ctx.enable(mgl.CULL_FACE)
-        self.vao_bodies.render(instances=n)
-        self.draw_calls += 2
+        self.draw_calls += 1
+        if self.shadow_fbo is not None:
+            patch = shadow_patch_world(rows, light_vp)
+            if patch is not None:
+                self.overlay_vbo.write(patch.astype(np.float32).tobytes())
+                ctx.enable(mgl.BLEND)
+                ctx.blend_func = mgl.ZERO, mgl.SRC_COLOR
+                ctx.polygon_offset = (-1.0, -4.0)
+                self.vao_overlay.render(mgl.TRIANGLE_STRIP)
+                ctx.polygon_offset = (0.0, 0.0)
+                ctx.disable(mgl.BLEND)
+                self.draw_calls += 1
 
         if hud_state is not None:
             ctx.disable(mgl.DEPTH_TEST | mgl.CULL_FACE)
@@ -519,9 +610,12 @@ class Renderer:
         self.target.resolve()
 
     def release(self) -> None:
+        for g in self._groups:
+            for key in ("vao", "vao_shadow", "vbo", "ibo", "inst"):
+                g[key].release()
         for obj in (
-            self.vao_bodies, self.vao_shadow, self.vao_room, self.box_vbo, self.box_ibo,
-            self.inst_vbo, self.room_vbo, self.prog_bodies, self.prog_room, self.prog_shadow,
+            self.vao_overlay, self.overlay_vbo, self.prog_overlay,
+            self.vao_room, self.room_vbo, self.prog_bodies, self.prog_room, self.prog_shadow,
             self.shadow_fbo, self.shadow_tex,
         ):  # fmt: skip
             if obj is not None:

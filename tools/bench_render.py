@@ -1,0 +1,184 @@
+"""Frame time of the renderer: off-screen (EGL) and, where a display or Xvfb exists, a window.
+
+Draws the avatar mid-stride with the laser-target game and the full HUD from the third-person
+camera, waits for the GL to finish every frame (``ctx.finish``), and prints the median and 99th
+percentile frame time with a breakdown by setting (multisampling, shadow pass). The last line is
+one JSON object. Target: median >= 120 fps at 1280x720 on Mesa llvmpipe with 2 cores.
+
+    python tools/bench_render.py [--frames 200] [--size 1280x720] [--no-window]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import socket
+import subprocess
+import time
+from pathlib import Path
+
+import numpy as np
+
+from imumocap.bones import BONE_INDEX, BONES
+from imumocap.geometry import quat
+from imumocap.render.camera import third_person
+from imumocap.render.context import create_offscreen, create_window
+from imumocap.render.hud import HudState, SensorRow
+from imumocap.render.params import RenderParams
+from imumocap.render.scene import GameView, Piece, Renderer
+from imumocap.skeleton.model import BodyParams, Skeleton
+from imumocap.skeleton.pose import Pose
+from imumocap.skeleton.solver import forward_kinematics
+
+
+def scene(skeleton: Skeleton) -> tuple[Pose, GameView, HudState]:
+    rotvec_deg = {
+        "thigh_l": (30, 0, 0), "shin_l": (-10, 0, 0), "thigh_r": (-20, 0, 0),
+        "shin_r": (-45, 0, 0), "upper_arm_l": (-25, 0, 0), "forearm_l": (-45, 0, 0),
+        "upper_arm_r": (80, 0, 0), "forearm_r": (80, 0, 0),
+    }  # fmt: skip
+    q = np.tile(quat.IDENTITY, (len(BONES), 1))
+    for bone, rv in rotvec_deg.items():
+        q[BONE_INDEX[bone]] = quat.from_rotvec(np.radians(rv))
+    p = forward_kinematics(skeleton, q, (0.0, 0.0, skeleton.leg_height_m))
+    pose = Pose(q, p, 0)
+    rng = np.random.default_rng(0)
+    pieces = [
+        Piece(rng.uniform((-0.5, 2.0, 0.8), (0.5, 3.0, 1.8)), quat.random(rng), 0.06)
+        for _ in range(12)
+    ]
+    wrist = pose.joint("wrist_r")
+    game = GameView((0.4, 2.6, 1.5), 0.2, True, pieces, True, wrist, (0.4, 2.6, 1.5), 300)
+    rows = [SensorRow(f"{13 + i} {b}", 100.0, i == 4) for i, b in enumerate(BONES)]
+    hud = HudState(sensors=rows, fps=120.0, frame_ms=8.3, score=300, camera="third_person")
+    return pose, game, hud
+
+
+def time_frames(target, renderer, pose, cam, game, hud, frames: int, present=None) -> dict:
+    for _ in range(5):  # warm-up: shader compilation, first texture uploads
+        renderer.draw(pose, cam, game, hud)
+    target.ctx.finish()
+    times = []
+    cpu0 = time.process_time()
+    for _ in range(frames):
+        t0 = time.perf_counter()
+        renderer.draw(pose, cam, game, hud)
+        if present is not None:
+            present()
+        target.ctx.finish()
+        times.append(time.perf_counter() - t0)
+    cpu_ms = (time.process_time() - cpu0) * 1e3 / frames
+    ms = np.asarray(times) * 1e3
+    med = float(np.median(ms))
+    return {
+        # CPU time of all of the process's threads (llvmpipe rasterises on worker threads) per
+        # frame: much less sensitive than wall time to other jobs sharing the cores.
+        "cpu_ms_per_frame": round(cpu_ms, 3),
+        "median_ms": round(med, 3),
+        "p99_ms": round(float(np.percentile(ms, 99)), 3),
+        "median_fps": round(1e3 / med, 1),
+        "draw_calls": renderer.draw_calls,
+        "samples": target.samples,
+    }
+
+
+def offscreen(size, frames, samples, shadow_px, hud_on=True) -> dict:
+    sk = Skeleton.from_body(BodyParams())
+    pose, game, hud = scene(sk)
+    target = create_offscreen(*size, samples=samples)
+    r = Renderer(target, sk, RenderParams(samples=samples, shadow_map_px=shadow_px))
+    cam = third_person(pose.p_world_joint, sk.height_m)
+    out = time_frames(target, r, pose, cam, game, hud if hud_on else None, frames)
+    r.release()
+    target.release()
+    return out
+
+
+def _free_display() -> int:
+    for n in range(90, 200):
+        if not Path(f"/tmp/.X11-unix/X{n}").exists() and not Path(f"/tmp/.X{n}-lock").exists():
+            return n
+    raise RuntimeError("no free X display number")
+
+
+def window(size, frames, samples) -> dict | None:
+    proc = None
+    if not os.environ.get("DISPLAY"):
+        if shutil.which("Xvfb") is None:
+            return None
+        n = _free_display()
+        proc = subprocess.Popen(
+            ["Xvfb", f":{n}", "-screen", "0", f"{size[0]}x{size[1]}x24", "-nolisten", "tcp"],
+            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+        )  # fmt: skip
+        sock = Path(f"/tmp/.X11-unix/X{n}")
+        deadline = time.monotonic() + 10.0
+        while not sock.exists() and time.monotonic() < deadline:
+            time.sleep(0.05)
+        os.environ["DISPLAY"] = f":{n}"
+    try:
+        sk = Skeleton.from_body(BodyParams())
+        pose, game, hud = scene(sk)
+        target = create_window(*size, title="bench", vsync=False, samples=samples,
+                               software_samples=RenderParams().software_samples)  # fmt: skip
+        r = Renderer(target, sk, RenderParams(samples=samples))
+        cam = third_person(pose.p_world_joint, sk.height_m)
+        out = time_frames(target, r, pose, cam, game, hud, frames, present=target.swap_buffers)
+        out["renderer"] = target.ctx.info.get("GL_RENDERER", "")
+        r.release()
+        target.release()
+        return out
+    finally:
+        if proc is not None:
+            proc.terminate()
+            proc.wait(5)
+            del os.environ["DISPLAY"]
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--frames", type=int, default=200)
+    ap.add_argument("--size", default="1280x720")
+    ap.add_argument("--no-window", action="store_true")
+    args = ap.parse_args()
+    size = tuple(int(v) for v in args.size.lower().split("x"))
+    defaults = RenderParams()
+    result: dict = {"size": list(size), "cores": os.cpu_count(), "host": socket.gethostname()}
+    probe = create_offscreen(64, 64, 0)
+    result["gl_renderer"] = probe.ctx.info.get("GL_RENDERER", "")
+    probe.release()
+    probe = create_offscreen(64, 64, defaults.samples, defaults.software_samples)
+    default_samples = probe.samples
+    probe.release()
+    # "default" is what the shipped configuration uses on this machine.
+    runs = {
+        "default": (default_samples, defaults.shadow_map_px, True),
+        "msaa4": (4, defaults.shadow_map_px, True),
+        "no_msaa": (0, defaults.shadow_map_px, True),
+        "no_shadow": (default_samples, 0, True),
+        "no_hud": (default_samples, defaults.shadow_map_px, False),
+        "no_msaa_no_shadow": (0, 0, True),
+    }
+    result["offscreen"] = {}
+    for name, (samples, shadow_px, hud_on) in runs.items():
+        r = offscreen(size, args.frames, samples, shadow_px, hud_on)
+        result["offscreen"][name] = r
+        print(f"offscreen {name:18s} median {r['median_ms']:7.2f} ms ({r['median_fps']:6.1f} fps)"
+              f"  p99 {r['p99_ms']:7.2f} ms  cpu {r['cpu_ms_per_frame']:7.2f} ms  samples {r['samples']}  draw calls {r['draw_calls']}")  # fmt: skip
+    if not args.no_window:
+        w = window(size, args.frames, defaults.samples)
+        result["window"] = w
+        if w is None:
+            print("window: skipped (no DISPLAY and no Xvfb)")
+        else:
+            print(f"window (Xvfb)               median {w['median_ms']:7.2f} ms "
+                  f"({w['median_fps']:6.1f} fps)  p99 {w['p99_ms']:7.2f} ms")  # fmt: skip
+    result["target_fps"] = 120
+    result["meets_target"] = result["offscreen"]["default"]["median_fps"] >= 120
+    print(json.dumps(result))
+
+
+if __name__ == "__main__":
+    main()
