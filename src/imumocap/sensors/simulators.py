@@ -24,6 +24,7 @@ arrival-to-buffer latency of every sample (``tools/bench_ingest.py``).
 from __future__ import annotations
 
 import errno
+import importlib
 import os
 import select
 import struct
@@ -92,6 +93,8 @@ def _checked_motion(motion: Motion, t_s: float, n: int) -> NDArray[np.float64]:
 
 
 _MOTIONS: dict[str, Callable[[int], Motion]] = {}
+#: Modules imported on first use of a motion name, so that they can register it themselves.
+_MOTION_MODULES = {"demo": "imumocap.sensors.demo"}
 
 
 def register_motion(name: str, factory: Callable[[int], Motion]) -> None:
@@ -106,6 +109,11 @@ def get_motion(name: str, n: int = 10) -> Motion:
     """The motion source registered as ``name`` for ``n`` sensors (``synthetic`` is built in)."""
     if name == "synthetic":
         return SyntheticMotion(n)
+    if name not in _MOTIONS and name in _MOTION_MODULES:
+        try:
+            importlib.import_module(_MOTION_MODULES[name])
+        except ImportError:
+            pass
     try:
         return _MOTIONS[name](n)
     except KeyError:
