@@ -9,6 +9,7 @@ the logical-id table, wireless channel and PAN id).
 from __future__ import annotations
 
 import struct
+import threading
 import time
 from collections.abc import Iterable, Sequence
 from typing import NamedTuple
@@ -79,10 +80,14 @@ class Yost2Link:
     ----------
     port : serial port object
         Opened with a read timeout (the reader uses :data:`transports.READ_TIMEOUT_S`).
+    cancel : threading.Event, optional
+        When set, the next request raises :class:`DeviceError` at once (a reader being stopped
+        during a slow set-up).
     """
 
-    def __init__(self, port: serial.SerialBase) -> None:
+    def __init__(self, port: serial.SerialBase, cancel: threading.Event | None = None) -> None:
         self.port = port
+        self.cancel = cancel
         self.wired_bits = 0
         self.wireless_bits = 0
         #: Streamed packets that arrived while waiting for replies (header and data, in order):
@@ -148,6 +153,8 @@ class Yost2Link:
         Streamed packets that arrive in between are skipped. Raises :class:`DeviceError` when the
         device reports failure or does not answer.
         """
+        if self.cancel is not None and self.cancel.is_set():
+            raise DeviceError(f"{self.port.port}: cancelled")
         bits = self.wired_bits if logical_id is None else self.wireless_bits
         if not (bits & y.HDR_ECHO and bits & y.HDR_LENGTH):
             raise DeviceError("set a response header with echo and length before request()")

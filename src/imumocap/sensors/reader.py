@@ -195,11 +195,17 @@ class PortReader:
         return self
 
     def stop(self, timeout_s: float = 3.0) -> None:
-        """Stop streaming, close the port, end the thread (idempotent)."""
+        """Stop streaming, close the port, end the thread (idempotent).
+
+        If the thread does not end within ``timeout_s`` (a device stuck in set-up), it keeps
+        its channels and ends on its own soon after; calling ``stop()`` again waits again.
+        """
         self._stop.set()
         t = self._thread
         if t is not None and t is not threading.current_thread():
             t.join(timeout_s)
+            if t.is_alive():
+                return  # still the owner of its channels: do not hand them out
         self._thread = None
         for w in self._writers.values():
             self.buffer.release(w)
@@ -283,7 +289,7 @@ class PortReader:
         if p.protocol == "line":
             port.reset_input_buffer()
             return line_proto.LineParser(csv_order=p.csv_order), [], b""
-        link = Yost2Link(port)
+        link = Yost2Link(port, cancel=self._stop)
         lids = sorted(self._ids) if self._dongle else []
         link.stop_streaming(lids)
         bits = y.HEADER_DONGLE if self._dongle else y.HEADER_SENSOR
