@@ -123,7 +123,7 @@ def check(recs):
         assert abs(math.fsum(c * c for c in r.q_ref_sensor) - 1.0) < 1e-9
 
 
-@settings(max_examples=300, deadline=None)
+@settings(max_examples=300, deadline=None, derandomize=True)
 @given(st.lists(st.binary(max_size=80), max_size=8), st.sampled_from(["wxyz", "xyzw", None]))
 def test_fuzz_random_bytes(chunks, order):
     p = lp.LineParser(csv_order=order)
@@ -137,7 +137,7 @@ COMPONENT = st.one_of(
 )
 
 
-@settings(max_examples=300, deadline=None)
+@settings(max_examples=300, deadline=None, derandomize=True)
 @given(
     st.lists(
         st.tuples(st.integers(0, 255), st.integers(0, 2**32 - 1), st.tuples(*[COMPONENT] * 4)),

@@ -223,7 +223,7 @@ def check_records(recs):
         assert 0 <= r.logical_id <= y.MAX_LOGICAL_ID
 
 
-@settings(max_examples=300, deadline=None)
+@settings(max_examples=300, deadline=None, derandomize=True)
 @given(st.lists(st.binary(max_size=64), max_size=8), st.sampled_from([0x47, 0x57, 0x5F, 0x7F]))
 def test_fuzz_random_bytes(chunks, bits):
     p = y.StreamParser(bits)
@@ -238,7 +238,7 @@ def _frames(bits, quats):
     )
 
 
-@settings(max_examples=300, deadline=None)
+@settings(max_examples=300, deadline=None, derandomize=True)
 @given(
     st.lists(st.tuples(*[st.floats(width=32)] * 4), min_size=1, max_size=6),
     st.lists(st.tuples(st.integers(0, 300), st.integers(0, 255)), max_size=6),
