@@ -1,0 +1,292 @@
+"""``imumocap replay``: play a recording through the app's own frame loop, in a window or headless.
+
+The recording (native ``.imurec`` or a CSV stream) feeds the same :class:`~imumocap.app.App` as
+live sensors. The calibration wizard is driven by the recording: by its wizard events (every
+recorded calibration and recalibration runs again at its recorded instants), by a calibration
+stored in it (a recording started while tracking), by ``--calibration-times``, or else by the
+default schedule (attention, T-pose, attention sampled 4, 8 and 12 s after the first sample).
+
+Headless (``--headless``) renders off-screen, frame by frame on a fake clock at ``--fps`` (as
+fast as the machine renders, whatever the recording's pace) and writes every ``--every``-th frame
+as a PNG into ``--frames DIR`` and/or an MP4 with ``--video`` (needs the imageio-ffmpeg package).
+In a window the replay plays in real time (``--speed`` scales it); ``--fast`` steps it frame by
+frame like headless.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import sys
+from pathlib import Path
+from typing import Any
+
+from imumocap import config as config_mod
+from imumocap.bones import BONES
+from imumocap.errors import ImuMocapError
+
+#: Frames rendered after the recording's end, so its last poses are on screen.
+TAIL_FRAMES = 1
+
+
+def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    p = sub.add_parser(
+        "replay",
+        help="replay a recording through the app (window, or headless to PNG frames / MP4)",
+        description=__doc__.split("\n\n", 1)[1] if __doc__ else None,
+    )
+    p.add_argument("recording", metavar="REC", help="native recording (.imurec) or CSV stream")
+    p.add_argument("--config", metavar="FILE", help="configuration file")
+    pace = p.add_mutually_exclusive_group()
+    pace.add_argument(
+        "--speed", type=float, default=1.0, metavar="F", help="playback speed (default 1)"
+    )
+    pace.add_argument(
+        "--fast",
+        action="store_true",
+        help="in a window: step frame by frame as fast as it renders (headless always does)",
+    )
+    p.add_argument("--headless", action="store_true", help="render off-screen (no display)")
+    p.add_argument("--frames", metavar="DIR", help="write frames as PNG files into DIR")
+    p.add_argument(
+        "--every", type=int, default=1, metavar="N", help="write every N-th frame (default 1)"
+    )
+    p.add_argument("--video", metavar="OUT.mp4", help="write an MP4 (needs imageio-ffmpeg)")
+    p.add_argument("--width", type=int, metavar="W", help="image width (default render.width)")
+    p.add_argument("--height", type=int, metavar="H", help="image height (default render.height)")
+    p.add_argument(
+        "--fps", type=float, default=30.0, metavar="HZ", help="frames per second (default 30)"
+    )
+    p.add_argument(
+        "--camera",
+        choices=("third_person", "first_person", "orbit"),
+        help="camera (default render.camera)",
+    )
+    p.add_argument(
+        "--calibration-times",
+        metavar="A,T,A2",
+        help="seconds (recording time) at which attention, T-pose and attention again were "
+        "held (four with use_bow); default: the recording's events, else 4/8/12 s after the "
+        "first sample",
+    )
+    p.add_argument("--max-frames", type=int, metavar="N", help="stop after N frames")
+    p.add_argument("--quiet", action="store_true", help="no summary line")
+    p.set_defaults(func=run)
+
+
+# -- the replay plan: what the app needs to play a recording ------------------------------------
+
+
+@dataclasses.dataclass(frozen=True)
+class ReplayPlan:
+    """A recording made ready for the app: its config, source, and how it is calibrated."""
+
+    config: config_mod.Config
+    source: Any
+    schedule: tuple[Any, ...]
+    calibration: Any
+    #: Where the calibration comes from: "events", "stored calibration", "option",
+    #: "default schedule".
+    calibration_from: str
+    duration_s: float
+
+
+def _wizard_events(rec: Any) -> list[tuple[str, str, float]]:
+    """Recorded wizard events as the wizard logs them: ``(kind, name, t_s)``."""
+    out = []
+    for t, kind, data in rec.events:
+        if kind == "phase":
+            out.append(("phase", str(data.get("name", "")), float(t)))
+        elif kind == "sample":
+            out.append(("sample", str(data.get("pose", data.get("name", ""))), float(t)))
+    return out
+
+
+def plan_replay(
+    rec: Any,
+    cfg: config_mod.Config,
+    clock: Any,
+    speed: float = 1.0,
+    calibration_times: list[float] | None = None,
+) -> ReplayPlan:
+    """Build the source and wizard schedule that replay ``rec`` through :class:`App`.
+
+    Recording times ``t`` map to seconds after the app's first frame as
+    ``(t - origin) / speed``, ``origin`` being where the replay begins (its first sample or
+    event); the replay source is pumped on ``clock``.
+    """
+    from imumocap.calibration.calibrate import Calibration
+    from imumocap.calibration.wizard import ScheduledRun, schedule_from_events
+    from imumocap.eval import pipeline
+    from imumocap.sensors.buffer import LatestSampleBuffer
+    from imumocap.sensors.replay import ReplaySource
+
+    if len(rec) == 0:
+        raise ImuMocapError("the recording holds no samples")
+    channels = pipeline.bone_channels(rec, cfg)
+    cfg = dataclasses.replace(cfg, channels=channels)
+    buffer = LatestSampleBuffer([channels[b] for b in BONES])
+    source = ReplaySource(rec, speed, clock, buffer=buffer)
+    origin = source.origin_s
+
+    def rel(t: float) -> float:
+        return (float(t) - origin) / speed
+
+    calibration = None
+    runs: list[ScheduledRun] = []
+    recorded = schedule_from_events(_wizard_events(rec))
+    stored = [d for _t, k, d in rec.events if k == "calibration"]
+    if calibration_times is not None:
+        times, where = pipeline.calibration_instants(rec, cfg.calibration, calibration_times)
+        runs = [_full_run(list(times.values()), cfg, rel)]
+    elif recorded:
+        where = "events"
+        runs = [
+            ScheduledRun(r.kind, rel(r.start_s), tuple(rel(t) for t in r.sample_times_s))
+            for r in recorded
+        ]
+        first_start = min(r.start_s for r in recorded)
+        before = [d for t, k, d in rec.events if k == "calibration" and t <= first_start]
+        if before:
+            calibration = Calibration.from_mapping(before[0])
+    elif stored:
+        where = "stored calibration"
+        calibration = Calibration.from_mapping(stored[0])
+    else:
+        times, where = pipeline.calibration_instants(rec, cfg.calibration, None)
+        runs = [_full_run(list(times.values()), cfg, rel)]
+    return ReplayPlan(cfg, source, tuple(runs), calibration, where, source.duration_s / speed)
+
+
+def _full_run(times: list[float], cfg: config_mod.Config, rel: Any) -> Any:
+    from imumocap.calibration.wizard import ScheduledRun
+
+    rel_times = tuple(rel(t) for t in times)
+    start = max(0.0, rel_times[0] - cfg.calibration.countdown_s)
+    return ScheduledRun("full", start, rel_times)
+
+
+# -- frame writers -------------------------------------------------------------------------------
+
+
+class VideoWriter:
+    """MP4 frames through imageio-ffmpeg (H.264, yuv420p)."""
+
+    def __init__(self, path: Path, size: tuple[int, int], fps: float) -> None:
+        try:
+            import imageio_ffmpeg
+        except ImportError:
+            raise ImuMocapError(
+                "--video needs the imageio-ffmpeg package (pip install imageio-ffmpeg); "
+                "use --frames DIR for PNG frames"
+            ) from None
+        if not path.parent.is_dir():
+            raise ImuMocapError(f"{path.parent}: no such folder for the video")
+        self.path = path
+        self._gen = imageio_ffmpeg.write_frames(
+            str(path), size, fps=fps, quality=7, macro_block_size=2, ffmpeg_log_level="error"
+        )
+        self._gen.send(None)
+        self.frames = 0
+
+    def add(self, image: Any) -> None:
+        self._gen.send(image.tobytes())
+        self.frames += 1
+
+    def close(self) -> None:
+        self._gen.close()
+
+
+def _check_args(args: argparse.Namespace) -> None:
+    if args.every < 1:
+        raise ImuMocapError(f"--every must be 1 or more, got {args.every}")
+    if not args.speed > 0.0:
+        raise ImuMocapError(f"--speed must be positive, got {args.speed}")
+    if not 1.0 <= args.fps <= 1000.0:
+        raise ImuMocapError(f"--fps must be within 1-1000, got {args.fps}")
+    for name in ("width", "height"):
+        v = getattr(args, name)
+        if v is not None and not 16 <= v <= 8192:
+            raise ImuMocapError(f"--{name} must be within 16-8192 px, got {v}")
+    if args.max_frames is not None and args.max_frames < 1:
+        raise ImuMocapError(f"--max-frames must be 1 or more, got {args.max_frames}")
+
+
+def run(args: argparse.Namespace) -> int:
+    from imumocap.app import App
+    from imumocap.clock import FakeClock, MonotonicClock
+    from imumocap.eval import pipeline
+    from imumocap.render.context import create_offscreen
+
+    _check_args(args)
+    cfg = config_mod.load(args.config)
+    rec = pipeline.load_stream(args.recording)
+    width = args.width or cfg.render.width
+    height = args.height or cfg.render.height
+    frames_dir = Path(args.frames) if args.frames else None
+    if frames_dir is not None:
+        if frames_dir.exists() and not frames_dir.is_dir():
+            raise ImuMocapError(f"--frames {frames_dir}: exists and is not a folder")
+        frames_dir.mkdir(parents=True, exist_ok=True)
+    stepped = args.headless or args.fast
+    clock: Any = FakeClock(1.0 / args.fps) if stepped else MonotonicClock()
+    times = pipeline.parse_times(args.calibration_times) if args.calibration_times else None
+    plan = plan_replay(rec, cfg, clock, args.speed, times)
+    if args.headless:
+        target = create_offscreen(width, height, cfg.render.samples)
+    else:
+        from imumocap.commands.run import open_window
+
+        target = open_window(width, height, vsync=cfg.render.vsync and not args.fast,
+                             samples=cfg.render.samples)  # fmt: skip
+    video = None
+    written = 0
+    try:
+        if args.video:
+            video = VideoWriter(Path(args.video), target.size, args.fps)
+        app = App(
+            plan.config,
+            plan.source,
+            target,
+            clock,
+            calibration=plan.calibration,
+            schedule=plan.schedule,
+            start_wizard=False,
+            camera=args.camera,
+        )
+        tail = TAIL_FRAMES
+        n = 0
+        with app:
+            while app.running and (args.max_frames is None or n < args.max_frames):
+                app.frame()
+                if n % args.every == 0:
+                    if frames_dir is not None:
+                        target.save_png(frames_dir / f"frame_{n:06d}.png")
+                        written += 1
+                    if video is not None:
+                        video.add(target.read_pixels())
+                n += 1
+                if getattr(target, "should_close", False):
+                    break
+                if plan.source.finished:
+                    tail -= 1
+                    if tail < 0:
+                        break
+            for msg in app.messages:
+                print(msg, file=sys.stderr)
+            calibrated = app.calibration is not None
+    finally:
+        if video is not None:
+            video.close()
+        target.release()
+    if not args.quiet:
+        parts = [f"replayed {plan.duration_s:.1f} s in {n} frames"]
+        parts.append(f"calibration from {plan.calibration_from}")
+        if not calibrated:
+            parts.append("never calibrated")
+        if frames_dir is not None:
+            parts.append(f"{written} PNG frames in {frames_dir}")
+        if video is not None:
+            parts.append(f"{video.frames} video frames in {video.path}")
+        print("; ".join(parts))
+    return 0

@@ -1,0 +1,283 @@
+"""``imumocap run`` and ``imumocap replay``: no-display message, headless frames and video, the
+replay plan (where the calibration comes from), a real window under Xvfb."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from imumocap import cli
+from imumocap import config as config_mod
+from imumocap.clock import FakeClock
+from imumocap.errors import ImuMocapError, RenderError
+from imumocap.eval.simulate import ErrorModel, simulate
+from imumocap.io.csvstream import write_csv_stream
+from imumocap.io.recording import Recording, write_recording
+
+W, H = 192, 108
+
+
+def _env_without_display() -> dict[str, str]:
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    return env
+
+
+def _cli(args: list[str], env: dict[str, str]) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "imumocap", *args],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+
+
+@pytest.mark.parametrize("argv", [[], ["run"]], ids=["imumocap", "imumocap run"])
+def test_run_without_display_says_so_in_one_line(argv):
+    p = _cli(argv, _env_without_display())
+    assert p.returncode == RenderError.exit_code != 0
+    lines = p.stderr.strip().splitlines()
+    assert len(lines) == 1, p.stderr
+    assert "no display" in lines[0] and "imumocap replay REC --headless --frames DIR" in lines[0]
+    assert "Traceback" not in p.stderr and p.stdout == ""
+
+
+def test_run_with_unreachable_display_says_so_in_one_line():
+    env = _env_without_display()
+    env["DISPLAY"] = ":93"  # nothing listens there
+    p = _cli(["run"], env)
+    assert p.returncode == RenderError.exit_code
+    lines = p.stderr.strip().splitlines()
+    assert len(lines) == 1, p.stderr
+    assert ":93" in lines[0] and "--headless" in lines[0] and "Traceback" not in p.stderr
+
+
+# --- recordings ---------------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def cfg():
+    return config_mod.load(None)
+
+
+@pytest.fixture(scope="module")
+def sim(cfg):
+    from imumocap.eval import pipeline
+
+    truth = pipeline.load_motion("walk", 2)
+    return simulate(truth.motion, ErrorModel.mild(seed=5), cfg.calibration, cfg.channels)
+
+
+@pytest.fixture(scope="module")
+def rec_path(sim, cfg, tmp_path_factory) -> Path:
+    path = tmp_path_factory.mktemp("rec") / "walk.imurec"
+    write_recording(sim.to_recording(cfg.channels), path)
+    return path
+
+
+def test_plan_uses_sample_events_option_or_default_schedule(sim, cfg, tmp_path):
+    from imumocap.commands.replay import plan_replay
+
+    rec = sim.to_recording(cfg.channels)
+    origin = float(rec.t_s.min())
+    plan = plan_replay(rec, cfg, FakeClock(0.1))
+    assert plan.calibration_from == "events" and plan.calibration is None
+    (run,) = plan.schedule
+    assert run.kind == "full"
+    np.testing.assert_allclose(run.sample_times_s, np.array(sim.calibration_times()) - origin)
+    assert run.start_s == pytest.approx(run.sample_times_s[0] - cfg.calibration.countdown_s)
+
+    fast = plan_replay(rec, cfg, FakeClock(0.1), speed=2.0)
+    np.testing.assert_allclose(
+        fast.schedule[0].sample_times_s, (np.array(sim.calibration_times()) - origin) / 2.0
+    )
+
+    plan = plan_replay(rec, cfg, FakeClock(0.1), calibration_times=[4.5, 8.5, 12.2])
+    assert plan.calibration_from == "option"
+    np.testing.assert_allclose(plan.schedule[0].sample_times_s, np.array([4.5, 8.5, 12.2]) - origin)
+
+    csv = tmp_path / "walk.csv"
+    write_csv_stream(rec, csv)
+    from imumocap.eval import pipeline
+
+    plan = plan_replay(pipeline.load_stream(csv), cfg, FakeClock(0.1))
+    assert plan.calibration_from == "default schedule"
+    t0 = float(rec.t_s.min())
+    np.testing.assert_allclose(
+        plan.schedule[0].sample_times_s, [4.0 + t0 - origin, 8.0 + t0 - origin, 12.0 + t0 - origin]
+    )
+
+    with pytest.raises(ImuMocapError, match="calibration times"):
+        plan_replay(rec, cfg, FakeClock(0.1), calibration_times=[4.0, 3.0, 12.0])
+
+
+def test_plan_uses_recorded_wizard_runs_and_stored_calibration(sim, cfg):
+    from imumocap.calibration.calibrate import Calibration
+    from imumocap.commands.replay import plan_replay
+
+    rec = sim.to_recording(cfg.channels)
+    cal = Calibration.identity().as_mapping()
+    t = [2.0, 6.0, 10.0, 14.0]
+    events = [
+        (1.0, "calibration", cal),
+        (t[0], "phase", {"name": "attention"}),
+        (t[1], "sample", {"pose": "attention"}),
+        (t[1], "phase", {"name": "tpose"}),
+        (t[2], "sample", {"pose": "tpose"}),
+        (t[2], "phase", {"name": "attention_final"}),
+        (t[3], "sample", {"pose": "attention_final"}),
+        (t[3], "phase", {"name": "tracking"}),
+        (15.0, "phase", {"name": "heading"}),
+        (16.0, "sample", {"pose": "heading"}),
+        (16.0, "phase", {"name": "tracking"}),
+    ]
+    with_runs = Recording.from_arrays(
+        rec.t_s, rec.channel, rec.q_ref_sensor, events=events, header=rec.header
+    )
+    plan = plan_replay(with_runs, cfg, FakeClock(0.1))
+    origin = float(rec.t_s.min())
+    assert plan.calibration_from == "events"
+    assert [r.kind for r in plan.schedule] == ["full", "heading"]
+    assert plan.schedule[0].start_s == pytest.approx(t[0] - origin)
+    np.testing.assert_allclose(plan.schedule[0].sample_times_s, np.array(t[1:]) - origin)
+    np.testing.assert_allclose(plan.schedule[1].sample_times_s, [16.0 - origin])
+    assert plan.calibration is not None  # stored before the first run: tracks at once
+
+    only_stored = Recording.from_arrays(
+        rec.t_s, rec.channel, rec.q_ref_sensor, events=[(1.0, "calibration", cal)],
+        header=rec.header,
+    )  # fmt: skip
+    plan = plan_replay(only_stored, cfg, FakeClock(0.1))
+    assert plan.calibration_from == "stored calibration" and plan.schedule == ()
+    np.testing.assert_allclose(plan.calibration.q_world_ref, Calibration.identity().q_world_ref)
+
+
+# --- headless replay (GL) ----------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def gl():
+    from imumocap.render.context import create_offscreen
+
+    try:
+        t = create_offscreen(16, 16, samples=0)
+    except RenderError as e:
+        pytest.skip(f"no off-screen OpenGL: {e}")
+    t.release()
+
+
+@pytest.mark.gl
+def test_replay_headless_writes_png_frames(gl, rec_path, tmp_path, capsys):
+    from PIL import Image
+
+    out = tmp_path / "frames"
+    argv = ["replay", str(rec_path), "--headless", "--frames", str(out), "--every", "15",
+            "--fps", "10", "--width", str(W), "--height", str(H)]  # fmt: skip
+    assert cli.main(argv) == 0
+    summary = capsys.readouterr().out.strip().splitlines()[-1]
+    assert "calibration from events" in summary and "never calibrated" not in summary
+    files = sorted(out.glob("frame_*.png"))
+    # ~15.8 s at 10 fps = ~159 frames (+1 tail), every 15th written.
+    assert 10 <= len(files) <= 12, [f.name for f in files]
+    assert files[0].name == "frame_000000.png" and files[1].name == "frame_000015.png"
+    images = [np.asarray(Image.open(f)) for f in files]
+    assert all(im.shape == (H, W, 3) for im in images)
+    # The wizard panel (calibration, first seconds) and the tracking frames differ in the middle,
+    # and every frame has structure (room, avatar, HUD), not a flat clear colour.
+    assert all(im.std() > 15.0 for im in images)
+    mid = (slice(H // 4, H // 2), slice(W // 3, 2 * W // 3))
+    diff = np.abs(images[1][mid].astype(int) - images[-1][mid].astype(int)).mean()
+    assert diff > 10.0, diff
+
+
+@pytest.mark.gl
+def test_replay_headless_video(gl, rec_path, tmp_path, capsys):
+    pytest.importorskip("imageio_ffmpeg")
+    out = tmp_path / "replay.mp4"
+    argv = ["replay", str(rec_path), "--headless", "--video", str(out), "--fps", "10",
+            "--every", "2", "--width", str(W), "--height", str(H), "--max-frames", "40"]  # fmt: skip
+    assert cli.main(argv) == 0
+    assert "20 video frames" in capsys.readouterr().out
+    data = out.read_bytes()
+    assert len(data) > 1000 and data[4:8] == b"ftyp"  # an MP4 container
+
+
+@pytest.mark.gl
+def test_replay_video_without_imageio_ffmpeg_is_one_line(gl, rec_path, tmp_path, monkeypatch,
+                                                         capsys):  # fmt: skip
+    monkeypatch.setitem(sys.modules, "imageio_ffmpeg", None)  # import fails
+    argv = ["replay", str(rec_path), "--headless", "--video", str(tmp_path / "x.mp4"),
+            "--width", str(W), "--height", str(H)]  # fmt: skip
+    assert cli.main(argv) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "imageio-ffmpeg" in err[0] and "--frames" in err[0]
+
+
+@pytest.mark.parametrize(
+    "extra, message",
+    [
+        (["--every", "0"], "--every"),
+        (["--fps", "0"], "--fps"),
+        (["--speed", "-1"], "--speed"),
+        (["--width", "3"], "--width"),
+    ],
+)
+def test_replay_bad_options_are_one_line(rec_path, extra, message, capsys):
+    assert cli.main(["replay", str(rec_path), "--headless", *extra]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and message in err[0]
+
+
+def test_replay_missing_file_is_one_line(tmp_path, capsys):
+    assert cli.main(["replay", str(tmp_path / "nope.imurec"), "--headless"]) != 0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "nope.imurec" in err[0]
+
+
+# --- a real window (Xvfb) ----------------------------------------------------------------------
+
+
+@pytest.mark.window
+def test_run_window_screenshot_under_xvfb(tmp_path):
+    if shutil.which("xvfb-run") is None:
+        pytest.skip("xvfb-run is not installed")
+    shot = tmp_path / "run.png"
+    p = subprocess.run(
+        [
+            "xvfb-run",
+            "-a",
+            "-s",
+            "-screen 0 800x600x24",
+            sys.executable,
+            "-m",
+            "imumocap",
+            "run",
+            "--width",
+            str(W * 2),
+            "--height",
+            str(H * 2),
+            "--screenshot",
+            str(shot),
+            "--frames",
+            "12",
+            "--record-dir",
+            str(tmp_path),
+        ],
+        env=_env_without_display(),
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    if p.returncode == RenderError.exit_code:
+        pytest.skip(f"no GL window under Xvfb: {p.stderr.strip()}")
+    assert p.returncode == 0, p.stderr
+    from PIL import Image
+
+    img = np.asarray(Image.open(shot))
+    assert img.shape == (2 * H, 2 * W, 3) and img.std() > 15.0
