@@ -566,6 +566,9 @@ class PtyServer:
         self.close()
 
     def close(self) -> None:
+        """Stop serving, remove the pty and its link (idempotent)."""
+        if self._stop.is_set():
+            return
         self._stop.set()
         os.write(self._wake_w, b"x")
         if self._thread is not None:
