@@ -201,6 +201,14 @@ def test_whole_session(session, target, tmp_path):
     t_phase = next(t for t, k, _d in got.events if k == "phase")
     assert got.t_s.min() <= t_phase <= got.t_s.max()
 
+    # Replayed, the unfinished recalibration is dropped and the stored calibration tracks at once.
+    from imumocap.commands.replay import plan_replay
+
+    plan = plan_replay(got, cfg, FakeClock(STEP_S))
+    assert plan.calibration_from == "stored calibration" and plan.schedule == ()
+    np.testing.assert_allclose(plan.calibration.q_ref_sensor_attention,
+                               old_cal.q_ref_sensor_attention)  # fmt: skip
+
 
 @pytest.mark.gl
 def test_keys_camera_help_pause_screenshot_quit(session, target, tmp_path):

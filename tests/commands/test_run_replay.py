@@ -268,6 +268,8 @@ def test_run_window_screenshot_under_xvfb(tmp_path):
             "12",
             "--record-dir",
             str(tmp_path),
+            "--record",
+            str(tmp_path / "session.imurec"),
         ],
         env=_env_without_display(),
         capture_output=True,
@@ -281,3 +283,9 @@ def test_run_window_screenshot_under_xvfb(tmp_path):
 
     img = np.asarray(Image.open(shot))
     assert img.shape == (2 * H, 2 * W, 3) and img.std() > 15.0
+    from imumocap.io.recording import read_recording
+
+    got = read_recording(tmp_path / "session.imurec")
+    assert got.complete and len(got.channels()) == 10 and len(got) > 10
+    # Recorded from the first frame: the wizard's first phase is in it.
+    assert ("phase", "attention") in [(k, d.get("name")) for _t, k, d in got.events]
