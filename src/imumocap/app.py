@@ -415,9 +415,9 @@ class App:
         was_stale = self.stale
         stale = ~valid
         if self.recorder is not None:
-            for i in np.flatnonzero(stale != was_stale):
-                kind = "disconnect" if stale[i] else "reconnect"
-                self._record_event(kind, now_ns, channel=self._channels[i], bone=BONES[i],
+            for k in np.flatnonzero(stale != was_stale).tolist():
+                kind = "disconnect" if stale[k] else "reconnect"
+                self._record_event(kind, now_ns, channel=self._channels[k], bone=BONES[k],
                                    reason="stale")  # fmt: skip
         self.valid, self.stale, self.ages_s = valid, stale, ages
         self._snapshot_stats = snap.stats

@@ -29,7 +29,7 @@ from imumocap.errors import ImuMocapError
 TAIL_FRAMES = 1
 
 
-def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg,unused-ignore]
     p = sub.add_parser(
         "replay",
         help="replay a recording through the app (window, or headless to PNG frames / MP4)",

@@ -24,7 +24,7 @@ from imumocap.errors import ImuMocapError, RenderError
 SCREENSHOT_FRAMES = 30
 
 
-def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg,unused-ignore]
     p = sub.add_parser(
         "run",
         help="the desktop app: live avatar and laser-target game (default command)",
