@@ -26,6 +26,8 @@ from imumocap.errors import RenderError
 HEADLESS_HINT = "run headless instead: imumocap replay REC --headless --frames DIR"
 #: GL_RENDERER substrings of CPU rasterisers, where multisampling triples the frame time.
 SOFTWARE_RENDERERS = ("llvmpipe", "softpipe", "swrast", "software rasterizer")
+#: Set once this process has made a standalone EGL context (see create_window).
+_egl_used = False
 
 
 class RenderTarget:
@@ -203,6 +205,8 @@ def create_offscreen(
         import moderngl
 
         ctx = moderngl.create_standalone_context(require=330, backend="egl")
+        global _egl_used
+        _egl_used = True
     except Exception as e:
         raise RenderError(f"no off-screen OpenGL 3.3 context (EGL): {e}".splitlines()[0]) from e
     return OffscreenTarget(ctx, width, height, samples, software_samples)
@@ -326,10 +330,28 @@ class WindowTarget(RenderTarget):
         self._copy_to(self.ctx.screen)
 
     def read_screen(self) -> NDArray[np.uint8]:
-        """The window's back buffer ``(H, W, 3)`` uint8 after :meth:`present` (for tests)."""
+        """The window's back buffer ``(H, W, 3)`` uint8 after :meth:`present` (for tests).
+
+        Read with raw GL calls: moderngl's read of the default framebuffer selects a colour
+        attachment, which a window's framebuffer does not have (GL_INVALID_OPERATION).
+        """
+        import ctypes
+
+        g = self._glfw
+        void, uint, sint = None, ctypes.c_uint, ctypes.c_int
+
+        def fn(name: str, *args: Any) -> Any:
+            return ctypes.CFUNCTYPE(void, *args)(g.get_proc_address(name))
+
         w, h = self.size
-        data = self.ctx.screen.read(viewport=(0, 0, w, h), components=3, alignment=1)
-        return np.frombuffer(data, dtype=np.uint8).reshape(h, w, 3)[::-1].copy()
+        out = np.empty((h, w, 3), dtype=np.uint8)
+        fn("glBindFramebuffer", uint, uint)(0x8CA8, 0)  # GL_READ_FRAMEBUFFER, default
+        fn("glReadBuffer", uint)(0x0405)  # GL_BACK
+        fn("glPixelStorei", uint, sint)(0x0D05, 1)  # GL_PACK_ALIGNMENT
+        read = fn("glReadPixels", sint, sint, sint, sint, uint, uint, ctypes.c_void_p)
+        read(0, 0, w, h, 0x1907, 0x1401, out.ctypes.data)  # GL_RGB, GL_UNSIGNED_BYTE
+        self._resolve_fbo.use()  # leave moderngl's idea of the bound framebuffer true
+        return out[::-1].copy()
 
     def swap_buffers(self) -> None:
         """Show the frame: present it and swap (waits for vsync when enabled)."""
@@ -376,6 +398,11 @@ def create_window(
     glfw.window_hint(glfw.OPENGL_PROFILE, glfw.OPENGL_CORE_PROFILE)
     glfw.window_hint(glfw.OPENGL_FORWARD_COMPAT, True)
     glfw.window_hint(glfw.RESIZABLE, True)
+    if _egl_used:
+        # After a standalone EGL context in this process, a GLX context cannot be made current
+        # (Mesa/glvnd: BadAccess in glXMakeCurrent, which Xlib turns into process exit), so the
+        # window takes its context from EGL as well.
+        glfw.window_hint(glfw.CONTEXT_CREATION_API, glfw.EGL_CONTEXT_API)
     # Multisampling happens in our own framebuffer, so the window's needs none.
     glfw.window_hint(glfw.SAMPLES, 0)
     window = glfw.create_window(int(width), int(height), title, None, None)

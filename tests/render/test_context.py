@@ -1,0 +1,132 @@
+"""Render targets: off-screen EGL, read-back, errors without a display, a real window (Xvfb)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from render_helpers import GOLDEN_CAMERA, assert_images_close, image_difference
+
+from imumocap.errors import RenderError
+from imumocap.render.context import HEADLESS_HINT, create_window
+from imumocap.render.params import RenderParams
+from imumocap.render.scene import Renderer
+
+
+@pytest.mark.gl
+def test_read_pixels_and_save_png_round_trip(gl_target, skeleton, poses, tmp_path):
+    from PIL import Image
+
+    target = gl_target(96, 64)
+    r = Renderer(target, skeleton)
+    r.draw(poses["attention"], GOLDEN_CAMERA)
+    img = target.read_pixels()
+    assert img.shape == (64, 96, 3) and img.dtype == np.uint8
+    # Top row first: the ceiling is at the top, the floor at the bottom of this view.
+    assert not np.array_equal(img[0], img[-1])
+    out = target.save_png(tmp_path / "sub" / "frame.png")
+    assert np.array_equal(np.asarray(Image.open(out).convert("RGB")), img)
+    r.release()
+
+
+@pytest.mark.gl
+def test_resize_reallocates(gl_target, skeleton, poses):
+    target = gl_target(64, 48)
+    r = Renderer(target, skeleton)
+    target.resize(80, 40)
+    r.draw(poses["attention"], GOLDEN_CAMERA)
+    assert target.read_pixels().shape == (40, 80, 3)
+    with pytest.raises(RenderError):
+        target._allocate(0, 10)
+    r.release()
+
+
+@pytest.mark.gl
+def test_software_samples_replace_samples_on_llvmpipe():
+    from imumocap.render.context import create_offscreen
+
+    try:
+        t = create_offscreen(32, 32, samples=4, software_samples=0)
+    except RenderError as e:
+        pytest.skip(f"no OpenGL context: {e}")
+    try:
+        assert t.samples == (0 if t.software else min(4, t.ctx.max_samples))
+    finally:
+        t.release()
+
+
+def test_no_display_is_one_line_naming_the_headless_alternative(monkeypatch):
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    with pytest.raises(RenderError) as info:
+        create_window(320, 240)
+    msg = str(info.value)
+    assert "\n" not in msg
+    assert HEADLESS_HINT in msg and "imumocap replay REC --headless --frames DIR" in msg
+
+
+def test_image_comparison_fails_and_writes_pngs(tmp_path, monkeypatch):
+    import render_helpers
+
+    monkeypatch.setattr(render_helpers, "FAILED", tmp_path)
+    rng = np.random.default_rng(1)
+    a = rng.integers(0, 256, (40, 50, 3), dtype=np.uint8)
+    assert image_difference(a, a) == (0.0, 0.0)
+    b = a.copy()
+    b[10:20, 10:20] = 255 - b[10:20, 10:20]  # a 10x10 patch changed: 5 % of the pixels
+    with pytest.raises(pytest.fail.Exception, match="mean abs diff"):
+        assert_images_close("probe", b, a)
+    assert {p.name for p in tmp_path.iterdir()} == {
+        "probe_actual.png", "probe_expected.png", "probe_diff.png"
+    }  # fmt: skip
+
+
+@pytest.mark.gl
+@pytest.mark.window
+def test_real_window_under_xvfb_matches_offscreen(xvfb_display, gl_target, skeleton, poses):
+    size = (160, 120)
+    try:
+        win = create_window(*size, title="imumocap test", vsync=False, samples=4)
+    except RenderError as e:
+        pytest.skip(f"no GL window on Xvfb: {e}")
+    try:
+        assert win.size == size
+        r = Renderer(win, skeleton, RenderParams())
+        r.draw(poses["stride"], GOLDEN_CAMERA)
+        win.present()
+        on_screen = win.read_screen()
+        assert win.gl_error() == "GL_NO_ERROR"
+        win.swap_buffers()
+
+        # Events: callbacks only enqueue; poll_events drains in order.
+        win._on_key(win.window, win._glfw.KEY_C, 0, win._glfw.PRESS, 0)
+        win._on_key(win.window, win._glfw.KEY_ESCAPE, 0, win._glfw.PRESS, 0)
+        win._on_cursor(win.window, 10.0, 10.0)
+        win._on_cursor(win.window, 13.0, 8.0)
+        win._on_scroll(win.window, 0.0, 1.0)
+        events = win.poll_events()
+        keys = [e.key for e in events if e.kind == "key"]
+        assert keys[:2] == ["C", "ESCAPE"]
+        moves = [e for e in events if e.kind == "mouse_move"]
+        assert (moves[-1].dx, moves[-1].dy) == (3.0, -2.0)
+        assert any(e.kind == "scroll" and e.dy == 1.0 for e in events)
+        assert win.poll_events() == []
+
+        # A real resize through the window system arrives as an event and reallocates.
+        win._glfw.set_window_size(win.window, 200, 150)
+        got = []
+        for _ in range(100):
+            got += [e for e in win.poll_events() if e.kind == "resize"]
+            if got:
+                break
+            win._glfw.wait_events_timeout(0.05)
+        if got:
+            assert win.size == (got[-1].width, got[-1].height)
+        r.release()
+    finally:
+        win.release()
+
+    off = gl_target(*size, samples=4)
+    r2 = Renderer(off, skeleton, RenderParams())
+    r2.draw(poses["stride"], GOLDEN_CAMERA)
+    assert_images_close("window_vs_offscreen", on_screen, off.read_pixels())
+    r2.release()

@@ -1,0 +1,136 @@
+"""The HUD: panels rasterised with the bundled font (pure Pillow) and drawn as overlays (GL)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from render_helpers import GOLDEN_CAMERA
+
+from imumocap.render import hud
+from imumocap.render.hud import HudState, SensorRow
+from imumocap.render.params import RenderParams
+from imumocap.render.scene import Renderer
+from imumocap.resources import package_data
+
+FULL = HudState(
+    wizard_pose="tpose",
+    wizard_title="Modified T-pose",
+    instruction="Arms straight out to the sides, feet apart, lean a little to your left.",
+    seconds_left=2.3,
+    sampled=("attention",),
+    warnings=("Did not rotate: forearm_l",),
+    sensors=(SensorRow("13 pelvis", 100.0), SensorRow("17 forearm_l", 2.0, stale=True)),
+    fps=143.0,
+    frame_ms=6.9,
+    score=300,
+    help_visible=True,
+    recording=True,
+    camera="third_person",
+)
+
+
+def _rgba(img):
+    return np.asarray(img.convert("RGBA")).astype(int)
+
+
+def _red_pixels(a):
+    return int(
+        ((a[..., 0] > 200) & (a[..., 1] < 120) & (a[..., 2] < 120) & (a[..., 3] > 128)).sum()
+    )
+
+
+def test_font_and_its_licence_are_bundled():
+    assert package_data("fonts", "DejaVuSans.ttf").stat().st_size > 100_000
+    assert "Bitstream" in package_data("fonts", "LICENSE_DEJAVU.txt").read_text()
+    assert hud.font(20).getlength("Score") > 20
+
+
+def test_warnings_and_stale_sensors_are_red():
+    no_warn = HudState(wizard_pose="tpose", instruction="x", seconds_left=3.0)
+    assert _red_pixels(_rgba(hud.wizard_panel(FULL, 16))) > 30
+    assert _red_pixels(_rgba(hud.wizard_panel(no_warn, 16))) == 0
+    ok = hud.text_panel(hud.sensor_lines([SensorRow("13 pelvis", 100.0)]), 16)
+    stale = hud.text_panel(hud.sensor_lines([SensorRow("13 pelvis", 100.0, stale=True)]), 16)
+    assert _red_pixels(_rgba(ok)) == 0 and _red_pixels(_rgba(stale)) > 30
+
+
+def test_countdown_shows_whole_seconds_rounded_up():
+    def panel(t):
+        return _rgba(hud.wizard_panel(HudState(wizard_pose="bow", seconds_left=t), 16))
+
+    assert np.array_equal(panel(2.3), panel(2.9))  # both show "3"
+    assert not np.array_equal(panel(2.3), panel(1.5))  # "3" vs "2"
+
+
+def test_stick_figures_show_the_poses():
+    from PIL import Image
+
+    def figure(pose):
+        img = Image.new("RGBA", (100, 100), (0, 0, 0, 0))
+        hud.draw_stick_figure(img, (0, 0, 100, 100), pose)
+        return np.asarray(img)[..., 3] > 0
+
+    att, tpose, bow = figure("attention"), figure("tpose"), figure("bow")
+    cols = lambda m: np.flatnonzero(m.any(axis=0))  # noqa: E731
+    # Arms out: the T-pose is much wider than attention; legs apart: wide at the bottom too.
+    assert np.ptp(cols(tpose)) > 1.8 * np.ptp(cols(att))
+    assert np.ptp(np.flatnonzero(tpose[85])) > 2 * np.ptp(np.flatnonzero(att[85]))
+    # Bowing: the head (top rows) sits right of the hips' column (side view, facing right).
+    top = np.flatnonzero(bow.any(axis=1))[0]
+    assert np.flatnonzero(bow[top + 2]).mean() > 55
+
+
+@pytest.mark.gl
+def test_hud_draws_text_only_inside_its_panels(gl_target, skeleton, poses):
+    size = (640, 360)
+    target = gl_target(*size, samples=0)
+    r = Renderer(target, skeleton, RenderParams())
+    r.draw(poses["attention"], GOLDEN_CAMERA)
+    plain = target.read_pixels()
+    r.draw(poses["attention"], GOLDEN_CAMERA, hud_state=FULL)
+    with_hud = target.read_pixels()
+    changed = np.any(plain != with_hud, axis=-1)
+    inside = np.zeros_like(changed)
+    panels = r.hud.panels(FULL, size)
+    assert {p[0] for p in panels} == {"status", "sensors", "score", "wizard", "help"}
+    for name, _key, _, place in panels:
+        _, (w, h) = r.hud._cache[name][1:]
+        x, y = place(w, h)
+        inside[y : y + h, x : x + w] = True
+        # Text is there: many pixels of each panel changed.
+        assert changed[y : y + h, x : x + w].mean() > 0.3, name
+    assert not (changed & ~inside).any()
+    r.release()
+
+
+@pytest.mark.gl
+def test_hud_rasterises_only_when_its_text_changes(gl_target, skeleton, poses):
+    target = gl_target(320, 180, samples=0)
+    r = Renderer(target, skeleton, RenderParams())
+    r.draw(poses["attention"], GOLDEN_CAMERA, hud_state=FULL)
+    first = r.hud.rasterised
+    assert first == 5
+    r.draw(poses["attention"], GOLDEN_CAMERA, hud_state=FULL)
+    assert r.hud.rasterised == first  # nothing changed: no Pillow work
+    from dataclasses import replace
+
+    r.draw(poses["attention"], GOLDEN_CAMERA, hud_state=replace(FULL, fps=90.0))
+    assert r.hud.rasterised == first + 1  # only the status line
+    r.draw(poses["attention"], GOLDEN_CAMERA, hud_state=replace(FULL, fps=90.0, seconds_left=2.1))
+    assert r.hud.rasterised == first + 1  # still "3" on the countdown
+    r.release()
+
+
+def test_wizard_fields_from_a_wizard_state_like_object():
+    class WS:
+        pose = "attention"
+        title = "Attention pose"
+        instruction = "Stand straight"
+        seconds_left = 3.2
+        sampled = ("attention",)
+        warnings = ()
+
+    s = HudState(**HudState.wizard_fields(WS()), fps=60.0)
+    assert s.wizard_pose == "attention" and s.seconds_left == 3.2 and s.fps == 60.0
+    WS.pose = None
+    assert HudState(**HudState.wizard_fields(WS())).seconds_left is None

@@ -1,0 +1,284 @@
+"""The avatar, room and game drawables: geometry of the parts (pure) and rendered images (GL)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from render_helpers import (
+    GOLDEN_CAMERA,
+    GOLDEN_SIZE,
+    assert_matches_golden,
+    pose_from_rotations,
+    write_failure,
+)
+
+from imumocap.bones import BONE_INDEX
+from imumocap.errors import RenderError
+from imumocap.geometry import quat
+from imumocap.render.camera import Camera
+from imumocap.render.params import RenderParams
+from imumocap.render.scene import (
+    LIGHT_DIR_WORLD,
+    BodyDims,
+    GameView,
+    Piece,
+    Renderer,
+    avatar_bodies,
+    body_corners_world,
+    game_bodies,
+    is_sphere,
+)
+from imumocap.skeleton.pose import Pose
+
+# -- pure geometry ------------------------------------------------------------------------------
+
+
+def _rows(bodies, name):
+    arr = bodies.array().astype(np.float64)
+    return arr[[i for i, n in enumerate(bodies.names) if n == name]]
+
+
+# Instance rows are float32 (what the GPU gets), so geometry read back from them is compared at
+# float32 resolution.
+F32_ATOL = 1e-6
+
+
+def _centre_and_axes(row):
+    m = row[:16].reshape(4, 4).T
+    return m[:3, 3], m[:3, :3], row[16:19]
+
+
+def test_every_bone_is_its_own_object_and_there_is_no_head(skeleton, poses):
+    b = avatar_bodies(poses["attention"].q_world_bone, poses["attention"].p_world_joint,
+                      BodyDims.of(skeleton))  # fmt: skip
+    for bone in BONE_INDEX:
+        assert b.names.count(bone) >= 1, bone
+    corners = body_corners_world(b.array())
+    neck_z = poses["attention"].joint("neck")[2]
+    # Nothing but the neck collar reaches more than 4 cm above the neck: no head.
+    assert corners[..., 2].max() < neck_z + 0.04
+
+
+def test_hand_continues_the_forearm_and_foot_points_forward_with_the_shin(skeleton):
+    # Forearm pointing forward (+Y), shin swung back 40 degrees about +X.
+    pose = pose_from_rotations(
+        skeleton, {"upper_arm_r": (90.0, 0, 0), "forearm_r": (90.0, 0, 0), "shin_l": (-40.0, 0, 0)}
+    )
+    dims = BodyDims.of(skeleton)
+    b = avatar_bodies(pose.q_world_bone, pose.p_world_joint, dims)
+    forearm_r = _rows(b, "forearm_r")
+    wrist = pose.joint("wrist_r")
+    # Among the forearm's parts, the one centred farthest along the forearm is the hand.
+    centres = np.array([_centre_and_axes(r)[0] for r in forearm_r])
+    hand = forearm_r[np.argmax(centres[:, 1])]
+    c, axes, he = _centre_and_axes(hand)
+    direction = (wrist - pose.joint("elbow_r")) / np.linalg.norm(wrist - pose.joint("elbow_r"))
+    np.testing.assert_allclose(direction, [0, 1, 0], atol=1e-9)
+    # Centre beyond the wrist along the forearm, long axis along it, length = hand length.
+    np.testing.assert_allclose(np.cross(c - wrist, direction), 0.0, atol=F32_ATOL)
+    assert np.dot(c - wrist, direction) > 0.5 * dims.hand_length_m
+    np.testing.assert_allclose(np.abs(axes[:, 2]), np.abs(direction), atol=F32_ATOL)
+    assert he[2] == pytest.approx(0.5 * dims.hand_length_m)
+
+    shin = _rows(b, "shin_l")
+    ankle = pose.joint("ankle_l")
+    centres = np.array([_centre_and_axes(r)[0] for r in shin])
+    foot = shin[np.argmin([np.linalg.norm(c - ankle) for c in centres])]
+    c, axes, he = _centre_and_axes(foot)
+    q_shin = pose.q_world_bone[BONE_INDEX["shin_l"]]
+    # The foot's long axis is the shin-rotated +Y and its centre lies forward of the ankle.
+    np.testing.assert_allclose(axes[:, 1], quat.rotate(q_shin, [0.0, 1.0, 0.0]), atol=F32_ATOL)
+    assert np.dot(c - ankle, axes[:, 1]) > 0.2 * dims.foot_length_m
+    assert he[1] == pytest.approx(0.5 * dims.foot_length_m)
+
+
+def test_feet_stand_on_the_floor_in_attention(skeleton, poses):
+    b = avatar_bodies(poses["attention"].q_world_bone, poses["attention"].p_world_joint,
+                      BodyDims.of(skeleton))  # fmt: skip
+    z = body_corners_world(b.array())[..., 2]
+    assert z.min() == pytest.approx(0.0, abs=1e-6)
+
+
+def test_widths_scale_with_height():
+    from imumocap.skeleton.model import BodyParams, Skeleton
+    from imumocap.skeleton.solver import forward_kinematics
+
+    out = []
+    for h in (1.5, 1.9):
+        sk = Skeleton.from_body(BodyParams(height_m=h))
+        q = np.tile(quat.IDENTITY, (10, 1))
+        p = forward_kinematics(sk, q, (0, 0, sk.leg_height_m))
+        rows = _rows(avatar_bodies(q, p, BodyDims.of(sk)), "thigh_l")
+        out.append(rows[0, 16])
+    assert out[1] / out[0] == pytest.approx(1.9 / 1.5)
+
+
+def test_game_drawables_from_plain_data():
+    from imumocap.render.scene import Bodies
+
+    b = Bodies()
+    view = GameView(
+        target_position=(0.0, 2.0, 1.5),
+        target_radius_m=0.25,
+        pieces=[Piece((0.0, 1.0, 1.0), (1.0, 0.0, 0.0, 0.0), 0.1)] * 3,
+        laser_firing=True,
+        laser_from=(0.3, 0.5, 1.4),
+        laser_to=(0.0, 2.0, 1.5),
+    )
+    game_bodies(view, b)
+    assert b.names.count("piece") == 3
+    assert b.names.count("laser") == 1
+    target = _rows(b, "target")[0]
+    assert is_sphere(target[None])[0]
+    np.testing.assert_allclose(target[16:20], 0.25, atol=F32_ATOL)
+    beam_c, _, beam_he = _centre_and_axes(_rows(b, "laser")[0])
+    np.testing.assert_allclose(beam_c, [0.15, 1.25, 1.45], atol=F32_ATOL)
+    assert 2 * beam_he[2] == pytest.approx(
+        np.linalg.norm(np.subtract((0, 2, 1.5), (0.3, 0.5, 1.4)))
+    )
+    # Not firing: no beam; dead target: no target.
+    b2 = Bodies()
+    game_bodies(GameView((0, 2, 1.5), target_alive=False, laser_from=(0, 0, 1)), b2)
+    assert b2.names == []
+
+
+def test_the_real_game_state_draws_as_it_is():
+    from imumocap.game.targets import Game
+
+    game = Game(rng_seed=3)
+    state = None
+    for i in range(200):
+        state = game.step(i * 0.02, None)
+    from imumocap.render.scene import Bodies
+
+    b = Bodies()
+    game_bodies(state, b)
+    assert state.target_alive  # the first target appears after game.first_spawn_s
+    assert "target" in b.names
+    np.testing.assert_allclose(_rows(b, "target")[0, 16], state.target_radius_m, rtol=1e-6)
+
+
+# -- rendered images ----------------------------------------------------------------------------
+
+
+def _render(gl_target, skeleton, pose, camera=GOLDEN_CAMERA, game=None, size=GOLDEN_SIZE,
+            samples=4):  # fmt: skip
+    target = gl_target(*size, samples=samples)
+    r = Renderer(target, skeleton, RenderParams())
+    r.draw(pose, camera, game)
+    img = target.read_pixels()
+    r.release()
+    return img
+
+
+@pytest.mark.gl
+@pytest.mark.parametrize("name", ["attention", "tpose", "stride"])
+def test_avatar_matches_golden_image(gl_target, skeleton, poses, name):
+    img = _render(gl_target, skeleton, poses[name])
+    assert img.shape == (GOLDEN_SIZE[1], GOLDEN_SIZE[0], 3)
+    assert img.dtype == np.uint8
+    assert_matches_golden(f"avatar_{name}", img)
+
+
+@pytest.mark.gl
+def test_game_scene_matches_golden_image(gl_target, skeleton):
+    aim = pose_from_rotations(skeleton, {"upper_arm_r": (85.0, 0, 0), "forearm_r": (85.0, 0, 0)})
+    rng = np.random.default_rng(7)
+    pieces = [Piece(rng.uniform((-0.6, 2.2, 1.0), (0.2, 2.8, 1.8)), quat.random(rng), 0.08)
+              for _ in range(8)]  # fmt: skip
+    target_p = (0.45, 2.6, 1.55)
+    game = GameView(target_p, 0.2, True, pieces, True, aim.joint("wrist_r"), target_p, 100)
+    from imumocap.render.camera import third_person
+
+    cam = third_person(aim.p_world_joint, skeleton.height_m)
+    img = _render(gl_target, skeleton, aim, cam, game)
+    assert_matches_golden("game_third_person", img)
+
+
+@pytest.mark.gl
+def test_rendering_is_deterministic(gl_target, skeleton, poses):
+    a = _render(gl_target, skeleton, poses["stride"])
+    b = _render(gl_target, skeleton, poses["stride"])
+    assert np.array_equal(a, b)
+
+
+def _projected_box(camera: Camera, points: np.ndarray, size, pad: int) -> tuple[int, int, int, int]:
+    px = camera.project(points, *size)
+    c0, r0 = np.floor(px[:, :2].min(axis=0)).astype(int) - pad
+    c1, r1 = np.ceil(px[:, :2].max(axis=0)).astype(int) + pad
+    return c0, r0, c1, r1
+
+
+@pytest.mark.gl
+def test_rotating_only_the_right_upper_arm_changes_only_the_arm_and_its_shadow(
+    gl_target, skeleton, poses
+):
+    size = (200, 150)
+    camera = Camera(np.array([1.2, 3.4, 1.6]), np.array([0.0, 0.0, 0.9]), fov_deg=50.0)
+    before = poses["attention"]
+    after = pose_from_rotations(skeleton, {"upper_arm_r": (0.0, -70.0, 0.0)})
+    # Same root (the arm does not move the feet), so both poses share everything but the arm.
+    np.testing.assert_allclose(before.joint("pelvis"), after.joint("pelvis"), atol=1e-12)
+    img_a = _render(gl_target, skeleton, before, camera, size=size)
+    img_b = _render(gl_target, skeleton, after, camera, size=size)
+    changed = np.any(img_a != img_b, axis=-1)
+
+    # Allowed region: the right arm's parts (upper arm, forearm with hand and laser, elbow and
+    # wrist spheres) in both poses, and their shadow volume down to the floor along the light.
+    dims = BodyDims.of(skeleton)
+    allowed = np.zeros_like(changed)
+    arm_parts = {"upper_arm_r", "forearm_r", "joint_elbow_r", "joint_wrist_r"}
+    for pose in (before, after):
+        b = avatar_bodies(pose.q_world_bone, pose.p_world_joint, dims)
+        rows = b.array()[[i for i, n in enumerate(b.names) if n in arm_parts]]
+        corners = body_corners_world(rows).reshape(-1, 3)
+        ground = corners - corners[:, 2:3] / LIGHT_DIR_WORLD[2] * LIGHT_DIR_WORLD
+        c0, r0, c1, r1 = _projected_box(camera, corners, size, pad=2)
+        allowed[max(r0, 0) : r1, max(c0, 0) : c1] = True
+        c0, r0, c1, r1 = _projected_box(camera, np.vstack([corners, ground]), size, pad=2)
+        allowed[max(r0, 0) : r1, max(c0, 0) : c1] = True
+    outside = changed & ~allowed
+    if outside.any():
+        marked = img_b.copy()
+        marked[outside] = (255, 0, 255)
+        write_failure("arm_only", marked, img_a)
+        pytest.fail(f"{int(outside.sum())} pixels changed outside the right arm and its shadow")
+    # And the arm did visibly move (so the check above is not vacuous).
+    assert changed.sum() > 150
+
+
+@pytest.mark.gl
+def test_multisampling_smooths_edges_and_falls_back(gl_target, skeleton, poses):
+    target = gl_target(64, 48, samples=64)  # far more than any context offers
+    assert 0 <= target.samples <= target.ctx.max_samples
+    plain = _render(gl_target, skeleton, poses["attention"], samples=0)
+    smooth = _render(gl_target, skeleton, poses["attention"], samples=4)
+    # Both show the same scene...
+    mean = np.abs(plain.astype(int) - smooth.astype(int)).mean()
+    assert mean < 6.0
+    # ...but multisampling produces intermediate edge colours: more distinct colours.
+    n_plain = len(np.unique(plain.reshape(-1, 3), axis=0))
+    n_smooth = len(np.unique(smooth.reshape(-1, 3), axis=0))
+    assert n_smooth > n_plain
+
+
+@pytest.mark.gl
+def test_bad_pose_shape_is_a_render_error(gl_target, skeleton, poses):
+    target = gl_target(32, 32)
+    r = Renderer(target, skeleton)
+    bad = Pose(np.zeros((9, 4)), poses["attention"].p_world_joint, 0)
+    with pytest.raises(RenderError, match=r"\(10,4\)"):
+        r.draw(bad, GOLDEN_CAMERA)
+    r.release()
+
+
+@pytest.mark.gl
+def test_draw_calls_stay_few_with_many_pieces(gl_target, skeleton, poses):
+    target = gl_target(64, 48)
+    r = Renderer(target, skeleton)
+    pieces = [Piece((0.1 * i, 2.0, 1.0), (1.0, 0, 0, 0), 0.05) for i in range(100)]
+    r.draw(poses["attention"], GOLDEN_CAMERA, GameView((0, 2, 1.5), pieces=pieces))
+    # shadow (boxes, spheres) + bodies (boxes, spheres) + room + shadow patch: instancing keeps
+    # it independent of the number of bodies.
+    assert r.draw_calls == 6
+    r.release()
