@@ -187,6 +187,7 @@ def main() -> None:
         "machine": f"{os.cpu_count()} cores, no GPU, {platform.processor() or platform.machine()}",
         "python": platform.python_version(),
         "numpy": np.__version__,
+        "load_average_1min": os.getloadavg()[0],  # other work on the machine skews the figures
         "frames_live": N_LIVE,
         "live_core_median_us": percentile_us(live_ns, 50),
         "live_core_p99_us": percentile_us(live_ns, 99),

@@ -16,6 +16,8 @@ pose, unit ``(w, x, y, z)``.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -39,8 +41,8 @@ _N_OUT = 3 * len(JOINTS)
 _N2_LO = (1.0 - quat.UNIT_NORM_TOLERANCE) ** 2
 _N2_HI = (1.0 + quat.UNIT_NORM_TOLERANCE) ** 2
 
-# Frames per block in the batch solver (bounds the temporary (block, 10, 4, 4) array).
-_BLOCK = 8192
+# Frames per block in the batch kinematics: temporaries of (block, 14) stay in cache.
+_BLOCK = 512
 
 
 class SolverInputError(ImuMocapError, ValueError):
@@ -114,6 +116,65 @@ def kinematic_matrix(skeleton: Skeleton) -> Array:
     return g.reshape(N_BONES * 16, _N_OUT)
 
 
+@dataclass(frozen=True)
+class _Chain:
+    """Eq. 9 as a recipe: ``term_bone[k]`` rotates ``term_vector[k]``; joint ``steps[i][0]`` is
+    joint ``steps[i][1]`` plus rotated term ``steps[i][2]``, in an order where every joint's
+    predecessor is already placed (the root, the pelvis joint, is zero)."""
+
+    term_bone: NDArray[np.intp]
+    term_vector: Array
+    steps: tuple[tuple[int, int, int], ...]
+
+
+def _chain(skeleton: Skeleton) -> _Chain:
+    bones: list[int] = []
+    vectors: list[Array] = []
+    steps: list[tuple[int, int, int]] = []
+    placed = {BONE_JOINTS["pelvis"][0]}
+    for bone in BONES:  # parents come before children in BONES
+        i = BONE_INDEX[bone]
+        base, tip = BONE_JOINTS[bone]
+        parent = PARENT[bone]
+        if base not in placed:  # attached to the parent away from its tip (shoulders, hips)
+            assert parent is not None
+            bones.append(BONE_INDEX[parent])
+            vectors.append(skeleton.base_offset_m[i])
+            steps.append((JOINT_INDEX[base], JOINT_INDEX[BONE_JOINTS[parent][0]], len(bones) - 1))
+            placed.add(base)
+        bones.append(i)
+        vectors.append(skeleton.length_m[i])
+        steps.append((JOINT_INDEX[tip], JOINT_INDEX[base], len(bones) - 1))
+        placed.add(tip)
+    return _Chain(np.array(bones, dtype=np.intp), np.array(vectors), tuple(steps))
+
+
+def _relative_joints(skeleton: Skeleton, qn: Array) -> Array:
+    """Joint offsets from the root (N, 15, 3) for unit rotations ``qn (N, 10, 4)``, in cache-sized
+    blocks of plain element-wise arithmetic (no BLAS: robust on a busy machine)."""
+    chain = _chain(skeleton)
+    n = qn.shape[0]
+    rel = np.empty((n, len(JOINTS), 3))
+    vx, vy, vz = chain.term_vector.T
+    root = JOINT_INDEX[BONE_JOINTS["pelvis"][0]]
+    for b0 in range(0, n, _BLOCK):
+        qb = qn[b0 : b0 + _BLOCK][:, chain.term_bone]  # (m, K, 4)
+        w, x, y, z = qb[..., 0], qb[..., 1], qb[..., 2], qb[..., 3]
+        # Eq. 9's q v q*, as v + w t + u x t with t = 2 u x v (u the vector part of q).
+        tx = 2.0 * (y * vz - z * vy)
+        ty = 2.0 * (z * vx - x * vz)
+        tz = 2.0 * (x * vy - y * vx)
+        rv = np.empty((*qb.shape[:2], 3))
+        rv[..., 0] = vx + w * tx + (y * tz - z * ty)
+        rv[..., 1] = vy + w * ty + (z * tx - x * tz)
+        rv[..., 2] = vz + w * tz + (x * ty - y * tx)
+        r = rel[b0 : b0 + _BLOCK]
+        r[:, root] = 0.0
+        for joint, previous, term in chain.steps:
+            np.add(r[:, previous], rv[:, term], out=r[:, joint])
+    return rel
+
+
 def _check_q(q_world_bone: ArrayLike, leading: tuple[int, ...] | None) -> tuple[Array, Array]:
     """Validate rotations (shape ``leading + (10, 4)``, finite, unit within tolerance); return
     them normalised and their squared norms."""
@@ -137,10 +198,8 @@ def forward_kinematics(
     """Joint positions (..., 15, 3) of rotations ``q_world_bone (..., 10, 4)`` with the root at
     ``p_world_root (..., 3)`` (default the origin): Eq. 9 chained from the root, no anchoring."""
     q, n2 = _check_q(q_world_bone, None)
-    g = kinematic_matrix(skeleton)
-    qn = q / np.sqrt(n2)[..., None]
-    outer = (qn[..., :, None] * qn[..., None, :]).reshape((*q.shape[:-2], N_BONES * 16))
-    rel = (outer @ g).reshape((*q.shape[:-2], len(JOINTS), 3))
+    qn = (q / np.sqrt(n2)[..., None]).reshape(-1, N_BONES, 4)
+    rel = _relative_joints(skeleton, qn).reshape((*q.shape[:-2], len(JOINTS), 3))
     if p_world_root is None:
         return rel
     root = np.asarray(p_world_root, dtype=np.float64)
@@ -296,33 +355,25 @@ def solve_batch(
     q, n2 = _check_q(q_world_bone, (n,))
     qn = q / np.sqrt(n2)[..., None]
 
-    g = kinematic_matrix(skeleton)
-    rel = np.empty((n, len(JOINTS), 3))
-    rel_flat = rel.reshape(n, _N_OUT)
-    outer = np.empty((min(n, _BLOCK), N_BONES, 4, 4))
-    for b0 in range(0, n, _BLOCK):
-        qb = qn[b0 : b0 + _BLOCK]
-        m = qb.shape[0]
-        np.multiply(qb[:, :, :, None], qb[:, :, None, :], out=outer[:m])
-        np.matmul(outer[:m].reshape(m, N_BONES * 16), g, out=rel_flat[b0 : b0 + m])
+    rel = _relative_joints(skeleton, qn)
 
     # Plant state: hysteresis on d(t), the same comparisons as the live solver.
-    ankles = rel[:, _ANKLES, :]  # (T, 2, 3): left, right
+    ankles = rel[:, ANKLE_L : ANKLE_R + 1]  # (T, 2, 3) view: left, right (read before the += below)
     d = ankles[:, 1, 2] - ankles[:, 0, 2]
     eps = float(params.planted_epsilon_m)
     first = PLANTED_RIGHT if d[0] < 0.0 else PLANTED_LEFT
-    trigger = np.where(d < -eps, PLANTED_RIGHT, np.where(d > eps, PLANTED_LEFT, -1))
+    trigger = np.full(n, -1, dtype=np.int8)
+    trigger[d > eps] = PLANTED_LEFT
+    trigger[d < -eps] = PLANTED_RIGHT
     trigger[0] = first
     last = np.maximum.accumulate(np.where(trigger >= 0, np.arange(n), 0))
-    planted = trigger[last].astype(np.int8)
+    planted = trigger[last]
 
     # Anchor (the planted ankle, world): jumps at switches by (new ankle - old ankle).
-    idx = np.arange(n)
-    p_planted = ankles[idx, planted]
-    previous = np.concatenate((planted[:1], planted[:-1]))
-    jump = np.where(
-        (planted != previous)[:, None], p_planted - ankles[idx, previous], 0.0
-    )  # (T, 3)
+    p_planted = np.where((planted == PLANTED_LEFT)[:, None], ankles[:, 0], ankles[:, 1])
+    switch = np.flatnonzero(planted[1:] != planted[:-1]) + 1
+    jump = np.zeros((n, 3))
+    jump[switch] = p_planted[switch] - ankles[switch, planted[switch - 1]]
     a0 = _initial_anchor(skeleton, rel[0], int(planted[0]), _check_root(p_world_root0))
     floor = skeleton.ankle_height_m
     anchor = np.empty((n, 3))
