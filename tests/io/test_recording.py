@@ -517,3 +517,41 @@ def test_kill_9_loses_at_most_half_a_second(tmp_path: Path) -> None:
     t_kept_ns = t0 + round(rec.t_s[-1] * 1e9) if len(rec) else t0
     lost_s = (t_last_ns - t_kept_ns) / 1e9
     assert lost_s <= 0.5, f"lost {lost_s:.3f} s ({handed - len(rec)} of {handed} samples)"
+
+
+def test_recorder_as_buffer_listener_gets_every_sample(tmp_path: Path) -> None:
+    from imumocap.sensors.buffer import LatestSampleBuffer
+
+    buffer = LatestSampleBuffer([13, 14, 15])
+    path = tmp_path / "listener.imurec"
+    n = 3000
+    with Recorder(path, start_ns=T0_NS, flush_interval_s=0.02) as r:
+        remove = buffer.add_listener(r.add_sample)
+
+        def reader(ch: int) -> None:  # one reader thread per channel, as for real ports
+            w = buffer.writer(ch)
+            for i in range(n):
+                w.publish((1.0, 0.0, 0.0, 0.0), T0_NS + i * 1000, device_t_us=i)
+
+        threads = [threading.Thread(target=reader, args=(c,)) for c in (13, 14, 15)]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+        remove()
+    rec = read_recording(path)
+    assert len(rec) == 3 * n
+    for ch in (13, 14, 15):
+        part = rec.samples_for(ch)
+        np.testing.assert_array_equal(part.seq, np.arange(n))
+        np.testing.assert_array_equal(part.device_t_us, np.arange(n))
+    assert buffer.snapshot().stats[0].listener_errors == 0
+
+
+def test_malformed_event_in_a_valid_chunk_is_skipped(chunked) -> None:
+    path, data, chunks = chunked
+    off = chunks[-1][0]
+    bad = json.dumps([{"t_ns": "soon", "kind": "note"}, {"t_ns": 7, "kind": "note"}, 5])
+    path.write_bytes(data[:off] + recmod.encode_chunk(b"E", bad.encode()) + data[off:])
+    rec = read_recording(path)
+    assert rec.events[-1] == (7e-9, "note", {}) and len(rec.events) == 2

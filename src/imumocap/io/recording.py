@@ -26,6 +26,7 @@ from __future__ import annotations
 import datetime as _dt
 import json
 import math
+import mmap
 import os
 import queue
 import struct
@@ -784,17 +785,17 @@ def write_recording(
 # ------------------------------------------------------------------------------------------
 
 
-def _read_header(data: bytes | memoryview, path: Path) -> tuple[dict[str, Any], int]:
+def _read_header(data: Any, path: Path) -> tuple[dict[str, Any], int]:
     if bytes(data[: len(MAGIC)]) != MAGIC:
         start = bytes(data[:32])
         hint = ""
         if start[:4].lower().startswith(b"t_s") or b"," in start:
             hint = " (a CSV stream? read it with read_csv_stream)"
         raise RecordingError(f"{path}: not an imumocap recording{hint}")
-    end = bytes(data[len(MAGIC) : len(MAGIC) + MAX_HEADER_BYTES]).find(b"\n")
+    end = data.find(b"\n", len(MAGIC), len(MAGIC) + MAX_HEADER_BYTES)
     if end < 0:
         raise RecordingError(f"{path}: recording header is truncated")
-    line = bytes(data[len(MAGIC) : len(MAGIC) + end])
+    line = bytes(data[len(MAGIC) : end])
     try:
         header = json.loads(line.decode("utf-8"))
     except (UnicodeDecodeError, json.JSONDecodeError) as e:
@@ -809,7 +810,7 @@ def _read_header(data: bytes | memoryview, path: Path) -> tuple[dict[str, Any], 
         )
     if not isinstance(header.get("start_monotonic_ns"), int):
         raise RecordingError(f"{path}: recording header has no start_monotonic_ns")
-    return header, len(MAGIC) + end + 1
+    return header, end + 1
 
 
 def read_recording(path: str | os.PathLike[str]) -> Recording:
@@ -827,70 +828,99 @@ def read_recording(path: str | os.PathLike[str]) -> Recording:
     """
     p = Path(path)
     try:
-        data = p.read_bytes()
+        fh = open(p, "rb")
     except FileNotFoundError:
         raise RecordingError(f"{p}: no such recording") from None
     except IsADirectoryError:
         raise RecordingError(f"{p}: is a folder, not a recording") from None
     except OSError as e:
         raise RecordingError(f"{p}: cannot read: {e.strerror}") from None
+    with fh:
+        try:
+            size = os.fstat(fh.fileno()).st_size
+            # Map rather than read: only the sample payloads are copied (once, by the join).
+            mm = mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ) if size else None
+        except (OSError, ValueError):
+            mm = None
+        if mm is None:
+            try:
+                data: Any = fh.read()
+            except OSError as e:
+                raise RecordingError(f"{p}: cannot read: {e.strerror}") from None
+            return _parse(p, data)
+        try:
+            return _parse(p, mm)
+        finally:
+            mm.close()
+
+
+def _parse(p: Path, data: Any) -> Recording:
+    """Read a recording from a bytes-like object (bytes or a read-only mmap)."""
     header, pos = _read_header(data, p)
-    view = memoryview(data)
     size = len(data)
     sample_parts: list[memoryview] = []
     raw_events: list[Any] = []
     complete = False
     problem = ""
-    while pos < size:
-        if size - pos < CHUNK_HEAD_SIZE:
-            problem = "truncated chunk head"
-            break
-        kind, length, crc = _CHUNK_HEAD.unpack_from(data, pos)
-        if length > MAX_CHUNK_PAYLOAD:
-            problem = f"impossible chunk length {length}"
-            break
-        body_start = pos + CHUNK_HEAD_SIZE
-        body_end = body_start + length
-        if body_end > size:
-            problem = "truncated chunk"
-            break
-        payload = view[body_start:body_end]
-        if zlib.crc32(payload, zlib.crc32(view[pos : pos + 5])) != crc:
-            problem = "chunk checksum mismatch"
-            break
-        if kind == CHUNK_SAMPLES:
-            if length % SAMPLE_RECORD_SIZE:
-                problem = "sample chunk is not a whole number of records"
+    with memoryview(data) as view:
+        while pos < size:
+            if size - pos < CHUNK_HEAD_SIZE:
+                problem = "truncated chunk head"
                 break
-            sample_parts.append(payload)
-        elif kind == CHUNK_EVENTS:
-            try:
-                batch = json.loads(bytes(payload).decode("utf-8"))
-            except (UnicodeDecodeError, json.JSONDecodeError):
-                problem = "event chunk is not valid JSON"
+            kind, length, crc = _CHUNK_HEAD.unpack_from(view, pos)
+            if length > MAX_CHUNK_PAYLOAD:
+                problem = f"impossible chunk length {length}"
                 break
-            raw_events.extend(batch if isinstance(batch, list) else [batch])
-        elif kind == CHUNK_END:
-            complete = True
-        # Other chunk types come from a newer minor version: skip them.
-        pos = body_end
+            body_start = pos + CHUNK_HEAD_SIZE
+            body_end = body_start + length
+            if body_end > size:
+                problem = "truncated chunk"
+                break
+            payload = view[body_start:body_end]
+            if zlib.crc32(payload, zlib.crc32(view[pos : pos + 5])) != crc:
+                payload.release()
+                problem = "chunk checksum mismatch"
+                break
+            if kind == CHUNK_SAMPLES:
+                if length % SAMPLE_RECORD_SIZE:
+                    payload.release()
+                    problem = "sample chunk is not a whole number of records"
+                    break
+                sample_parts.append(payload)
+            else:
+                if kind == CHUNK_EVENTS:
+                    try:
+                        batch = json.loads(bytes(payload).decode("utf-8"))
+                    except (UnicodeDecodeError, json.JSONDecodeError):
+                        problem = "event chunk is not valid JSON"
+                        break
+                    finally:
+                        payload.release()
+                    raw_events.extend(batch if isinstance(batch, list) else [batch])
+                elif kind == CHUNK_END:
+                    complete = True
+                # Other chunk types come from a newer minor version: skip them.
+                payload.release()
+            pos = body_end
+        sample_bytes = b"".join(sample_parts)
+        for part in sample_parts:
+            part.release()  # the mmap cannot close while views of it exist
     skipped = size - pos
     if skipped:
         warnings.warn(
             f"{p}: {problem} at byte {pos}; skipped the last {skipped} bytes",
             RecordingWarning,
-            stacklevel=2,
+            stacklevel=3,
         )
         complete = False
-    recs = np.frombuffer(b"".join(sample_parts), dtype=SAMPLE_DTYPE)
+    recs = np.frombuffer(sample_bytes, dtype=SAMPLE_DTYPE)
     events: list[tuple[float, str, dict[str, Any]]] = []
     for ev in raw_events:
-        if not isinstance(ev, dict) or "kind" not in ev or "t_ns" not in ev:
+        # A well-formed chunk with a malformed event (another writer's bug): skip that event.
+        if not isinstance(ev, dict) or not isinstance(ev.get("t_ns"), int) or "kind" not in ev:
             continue
         data_ = ev.get("data")
-        events.append(
-            (int(ev["t_ns"]) / 1e9, str(ev["kind"]), data_ if isinstance(data_, dict) else {})
-        )
+        events.append((ev["t_ns"] / 1e9, str(ev["kind"]), data_ if isinstance(data_, dict) else {}))
     return Recording(
         t_s=_frozen(recs["t_ns"] / 1e9),
         channel=_frozen(recs["channel"].astype(np.int64)),
