@@ -9,6 +9,7 @@ wizard runs its countdowns on the fake clock and so samples the poses at those i
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 import pytest
@@ -19,7 +20,7 @@ from imumocap.bones import BONE_INDEX, BONES
 from imumocap.calibration.wizard import Phase
 from imumocap.clock import FakeClock, MonotonicClock
 from imumocap.errors import RenderError
-from imumocap.eval.simulate import ErrorModel, sample_motion, simulate
+from imumocap.eval.simulate import ErrorModel, Simulation, sample_motion, simulate
 from imumocap.geometry import quat
 from imumocap.io.recording import Recording, read_recording
 from imumocap.sensors.buffer import LatestSampleBuffer
@@ -82,15 +83,37 @@ def target():
     t.release()
 
 
+@dataclasses.dataclass(frozen=True)
+class Session:
+    cfg: config_mod.Config
+    sim: Simulation  # the first part: poses at 4/8/12 s, then ~10 s of walking
+    again: Simulation  # the second part: the same suit, poses again, then walking
+    offset_s: float  # recording time at which the second part starts
+    rec: Recording  # both parts back to back
+
+
 @pytest.fixture(scope="module")
-def session():
-    """A seeded synthetic walk recording (poses at 4/8/12 s, then ~10 s of walking)."""
+def session() -> Session:
+    """A seeded synthetic walk recording, played twice back to back by the same suit (same
+    seed: same sensor headings, mountings and player), so a recalibration in the second part
+    finds the poses held at the default wizard instants after its start."""
     from imumocap.eval import pipeline
 
     cfg = config_mod.load(None)
     truth = pipeline.load_motion("walk", 8)
     sim = simulate(truth.motion, ErrorModel.mild(seed=11), cfg.calibration, cfg.channels)
-    return cfg, sim, sim.to_recording(cfg.channels)
+    a = sim.to_recording(cfg.channels)
+    offset = math.ceil((a.t_s.max() + 0.05) / STEP_S) * STEP_S  # on the frame grid
+    t = np.concatenate([a.t_s, a.t_s + offset])
+    events = [*a.events, *[(te + offset, k, d) for te, k, d in a.events]]
+    rec = Recording.from_arrays(
+        t, np.tile(a.channel, 2), np.tile(a.q_ref_sensor, (2, 1)), events=events, header=a.header
+    )
+    return Session(cfg, sim, sim, offset, rec)
+
+
+def truth_at(sim: Simulation, t_rec: float, offset_s: float = 0.0) -> np.ndarray:
+    return sample_motion(sim.truth.t_s + offset_s, sim.truth.q_world_bone, np.array([t_rec]))[0]
 
 
 def make_app(cfg, rec: Recording, target, tmp_path, **kw):
@@ -113,9 +136,21 @@ def angle_deg(a, b) -> np.ndarray:
 # --- the whole session -----------------------------------------------------------------------
 
 
+def tracking_errors(app: App, clock: FakeClock, sim: Simulation, offset_s: float, n: int,
+                    origin_s: float) -> tuple[np.ndarray, float]:  # fmt: skip
+    """Run ``n`` frames; per-frame bone errors against the truth (deg) and the pelvis travel."""
+    p0 = app.pose.joint("pelvis").copy()
+    errors = []
+    for _ in range(n):
+        app.frame()
+        t_rec = clock.now_s() - STEP_S + origin_s  # the frame just drawn, on the recording
+        errors.append(angle_deg(app.pose.q_world_bone, truth_at(sim, t_rec, offset_s)))
+    return np.array(errors), float(np.linalg.norm((app.pose.joint("pelvis") - p0)[:2]))
+
+
 @pytest.mark.gl
 def test_whole_session(session, target, tmp_path):
-    cfg, sim, rec = session
+    cfg, sim, rec = session.cfg, session.sim, session.rec
     app, clock, source = make_app(cfg, rec, target, tmp_path)
     try:
         # Calibration: attention, T-pose, attention again, each after a 4 s countdown.
@@ -127,6 +162,7 @@ def test_whole_session(session, target, tmp_path):
         run_until(app, clock, 6.0)
         assert app.wizard_state.phase is Phase.TPOSE
         assert app.hud_state.wizard_pose == "tpose"
+        assert app.hud_state.sampled == ("attention",)
         run_until(app, clock, 10.0)
         assert app.wizard_state.phase is Phase.ATTENTION_FINAL
         run_until(app, clock, 12.5)
@@ -137,22 +173,15 @@ def test_whole_session(session, target, tmp_path):
         samples = [(name, t) for kind, name, t in app.wizard_events if kind == "sample"]
         assert [n for n, _ in samples] == ["attention", "tpose", "attention_final"]
         # Replay plays the first sample at clock 0: recording time = clock time + origin.
-        t_rec = np.array([t for _, t in samples]) + source.origin_s
+        origin = source.origin_s
+        t_rec = np.array([t for _, t in samples]) + origin
         np.testing.assert_allclose(t_rec, sim.calibration_times(), atol=1e-6)
         assert app.hud_state.wizard_pose is None  # the wizard panel is gone while tracking
 
         # Tracking: the avatar walks, and its bones follow the truth (mild suit errors).
         run_until(app, clock, 15.0)
-        p0 = app.pose.joint("pelvis").copy()
-        errors = []
-        for _ in range(40):  # 4 s of walking
-            app.frame()
-            t = clock.now_s() - STEP_S + source.origin_s  # the frame just drawn
-            q_true = sample_motion(sim.truth.t_s, sim.truth.q_world_bone, np.array([t]))[0]
-            errors.append(angle_deg(app.pose.q_world_bone, q_true))
-        moved_m = float(np.linalg.norm((app.pose.joint("pelvis") - p0)[:2]))
+        err, moved_m = tracking_errors(app, clock, sim, 0.0, 40, origin)  # 4 s of walking
         assert moved_m > 2.0, f"the avatar walked only {moved_m:.2f} m in 4 s"
-        err = np.array(errors)
         # Mild errors: 20 deg mountings, 2 deg player yaw, 1 deg pose errors, 0.2 deg noise,
         # up to 10 ms sample age at 100 Hz while limbs swing at a few hundred deg/s.
         assert np.median(err) < 3.0, f"median bone error {np.median(err):.1f} deg"
@@ -161,21 +190,34 @@ def test_whole_session(session, target, tmp_path):
         assert app.hud_state.fps == pytest.approx(1.0 / STEP_S)
         assert not any(app.stale), f"stale channels {np.flatnonzero(app.stale)}"
 
-        # R records; C mid-tracking re-runs the wizard while the old calibration keeps tracking.
+        # R records. The performer starts over (poses, then walking); C as it does re-runs the
+        # wizard while the old calibration keeps tracking, and ends with a new calibration.
+        run_until(app, clock, session.offset_s - origin - 2 * STEP_S)
         app.press("R")
         app.frame()
         assert app.recording and app.hud_state.recording
         old_cal = app.calibration
         app.press("C")
         app.frame()
+        t_c = clock.now_s() - STEP_S
         assert app.wizard_state.phase is Phase.ATTENTION
         assert app.tracking and app.calibration is old_cal
         assert app.hud_state.wizard_pose == "attention"
         assert app.hud_state.score is None  # no game during calibration
-        before = app.pose.joint("pelvis").copy()
-        run_until(app, clock, clock.now_s() + 2.0)
-        assert np.linalg.norm((app.pose.joint("pelvis") - before)[:2]) > 0.3
-        assert wizard_phases(app.wizard_events)[4] == "attention"
+        run_until(app, clock, t_c + 12.5)
+        assert wizard_phases(app.wizard_events)[4:] == [
+            "attention", "tpose", "attention_final", "tracking"
+        ]  # fmt: skip
+        assert app.wizard_state.phase is Phase.TRACKING
+        new_cal = app.calibration
+        assert new_cal is not None and new_cal is not old_cal
+        # Same suit, same player: the same headings again (up to drift and pose error).
+        drift_deg = np.degrees(np.abs(np.angle(np.exp(1j * (new_cal.drift_angle_rad
+                                                            - old_cal.drift_angle_rad)))))  # fmt: skip
+        assert drift_deg.max() < 5.0, drift_deg
+        run_until(app, clock, t_c + 14.0)
+        err, moved_m = tracking_errors(app, clock, session.again, session.offset_s, 30, origin)
+        assert moved_m > 1.5 and np.median(err) < 3.0, (moved_m, np.median(err))
         app.press("R")
         app.frame()
         assert not app.recording and not app.hud_state.recording
@@ -188,31 +230,41 @@ def test_whole_session(session, target, tmp_path):
     assert set(got.channels()) == set(cfg.channels.values())
     assert got.channel_to_bone() == cfg.channel_to_bone()
     per_channel = np.bincount(got.channel)[list(cfg.channels.values())]
-    # ~2.1 s at 100 Hz per channel (mild model: no dropouts)
-    assert per_channel.min() > 180, per_channel
+    # ~16.3 s at 100 Hz per channel (mild model: no dropouts)
+    assert per_channel.min() > 1550, per_channel
     kinds = [k for _t, k, _d in got.events]
-    assert kinds[0] == "calibration"  # recording started while tracking
-    assert ("phase", {"name": "attention"}) in [(k, d) for _t, k, d in got.events]
+    assert kinds[0] == "calibration"  # recording started while tracking: the calibration in use
+    assert kinds.count("calibration") == 2  # and the new one
     from imumocap.calibration.calibrate import Calibration
 
     stored = Calibration.from_mapping(got.events[0][2])
     np.testing.assert_allclose(stored.q_world_ref, old_cal.q_world_ref)
+    names = [
+        (k, d.get("name", d.get("pose"))) for _t, k, d in got.events if k in ("phase", "sample")
+    ]
+    assert names == [
+        ("phase", "attention"), ("sample", "attention"), ("phase", "tpose"), ("sample", "tpose"),
+        ("phase", "attention_final"), ("sample", "attention_final"), ("phase", "tracking"),
+    ]  # fmt: skip
     # Event times share the samples' time base: the C press lies inside the recorded span.
     t_phase = next(t for t, k, _d in got.events if k == "phase")
     assert got.t_s.min() <= t_phase <= got.t_s.max()
 
-    # Replayed, the unfinished recalibration is dropped and the stored calibration tracks at once.
+    # Replayed, the recorded run repeats at its instants, after the stored calibration.
     from imumocap.commands.replay import plan_replay
 
     plan = plan_replay(got, cfg, FakeClock(STEP_S))
-    assert plan.calibration_from == "stored calibration" and plan.schedule == ()
+    assert plan.calibration_from == "events"
     np.testing.assert_allclose(plan.calibration.q_ref_sensor_attention,
                                old_cal.q_ref_sensor_attention)  # fmt: skip
+    (run,) = plan.schedule
+    rec_samples = [t for t, k, _d in got.events if k == "sample"]
+    np.testing.assert_allclose(run.sample_times_s, np.array(rec_samples) - got.t_s.min(), atol=0.02)
 
 
 @pytest.mark.gl
 def test_keys_camera_help_pause_screenshot_quit(session, target, tmp_path):
-    cfg, _sim, rec = session
+    cfg, rec = session.cfg, session.rec
     app, clock, _ = make_app(cfg, rec, target, tmp_path, screenshot_dir=tmp_path / "shots")
     (tmp_path / "shots").mkdir()
     try:
@@ -281,7 +333,7 @@ def test_keys_camera_help_pause_screenshot_quit(session, target, tmp_path):
 def test_silent_sensor_is_stale_and_keeps_its_last_rotation(session, target, tmp_path):
     """One sensor goes silent for 1 s while tracking: it is flagged stale (HUD and recording)
     within stale_after_s, its bone keeps its last rotation, every other bone keeps moving."""
-    cfg, _sim, rec = session
+    cfg, rec = session.cfg, session.rec
     ch = cfg.channels["forearm_r"]
     gap = (rec.channel == ch) & (rec.t_s > 16.0) & (rec.t_s < 17.0)
     app, clock, _ = make_app(cfg, rec.select(~gap), target, tmp_path)
@@ -313,7 +365,7 @@ def test_silent_sensor_is_stale_and_keeps_its_last_rotation(session, target, tmp
 def test_schedule_drives_the_wizard_and_stored_calibration_tracks_at_once(
     session, target, tmp_path
 ):
-    cfg, sim, rec = session
+    cfg, sim, rec = session.cfg, session.sim, session.rec
     from imumocap.calibration.wizard import ScheduledRun
 
     origin = float(rec.t_s.min())
