@@ -212,8 +212,8 @@ def test_whole_session(session, target, tmp_path):
         new_cal = app.calibration
         assert new_cal is not None and new_cal is not old_cal
         # Same suit, same player: the same headings again (up to drift and pose error).
-        drift_deg = np.degrees(np.abs(np.angle(np.exp(1j * (new_cal.drift_angle_rad
-                                                            - old_cal.drift_angle_rad)))))  # fmt: skip
+        d_rad = new_cal.drift_angle_rad - old_cal.drift_angle_rad
+        drift_deg = np.degrees(np.abs(np.angle(np.exp(1j * d_rad))))  # wrapped to [0, 180]
         assert drift_deg.max() < 5.0, drift_deg
         run_until(app, clock, t_c + 14.0)
         err, moved_m = tracking_errors(app, clock, session.again, session.offset_s, 30, origin)
