@@ -66,7 +66,7 @@ def test_record_csv_from_line_simulator(tmp_path: Path) -> None:
     rec = read_csv_stream(out)
     assert rec.channels() == [13, 14, 15]
     assert all(len(rec.samples_for(c)) >= 30 for c in (13, 14, 15))
-    assert out.read_text().startswith("t_s,channel,qw,qx,qy,qz")
+    assert out.read_text().startswith("t_s,channel,qw,qx,qy,qz,seq,device_t_us\n")
 
 
 class SyntheticSource:

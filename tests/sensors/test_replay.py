@@ -52,7 +52,7 @@ def test_fake_clock_publishes_the_right_samples_at_the_right_times(speed: float)
     clock = FakeClock()
     src = ReplaySource(rec, speed=speed, clock=clock)
     got = _collect(src.buffer)
-    assert src.status().state == "ready"
+    assert src.progress().state == "ready"
     rel = rec.t_s - ORIGIN_S
     order = np.argsort(rec.t_s, kind="stable")
     for step in (0.0, 0.0123, 0.25, 0.25, 0.5, 0.999, 2.0):
@@ -65,8 +65,8 @@ def test_fake_clock_publishes_the_right_samples_at_the_right_times(speed: float)
         assert [s.q_ref_sensor for s in got] == [tuple(q) for q in rec.q_ref_sensor[due].tolist()]
         expected_ns = [round((CLOCK0_S + r / speed) * 1e9) for r in rel[due]]
         assert [s.t_ns for s in got] == expected_ns
-    assert src.status().state == "finished"
-    assert src.status().published == len(rec)
+    assert src.progress().state == "finished"
+    assert src.progress().published == len(rec)
     # The latest slot of each channel is its last recorded sample; absent accel stays absent.
     for c in rec.channels():
         last = np.flatnonzero(rec.channel == c)[-1]
@@ -98,7 +98,7 @@ def test_fast_mode_publishes_everything_in_order() -> None:
     assert t == sorted(t)
     # Stamped on the original spacing from the start instant.
     assert t[-1] - t[0] == round((rec.t_s.max() - rec.t_s.min()) * 1e9)
-    assert src.status().state == "finished" and src.pump() == 0
+    assert src.progress().state == "finished" and src.pump() == 0
 
 
 def test_thread_fast_mode_publishes_all() -> None:
@@ -139,12 +139,12 @@ def test_loop_starts_again_one_interval_after_the_end() -> None:
     assert len(got) == 21
     rel = [(s.t_ns - round(CLOCK0_S * 1e9)) / 1e9 for s in got]
     np.testing.assert_allclose(rel, np.concatenate([np.arange(20) * 0.1, [2.0]]), atol=1e-9)
-    assert src.status().loops == 2 and src.status().state == "playing"
+    assert src.progress().loops == 2 and src.progress().state == "playing"
     # After a long pause it does not replay every missed pass: at most the one before now.
     src.pump(CLOCK0_S + 100.05)
     assert 21 < len(got) <= 21 + 10 + 1
     assert got[-1].t_ns == round((CLOCK0_S + 100.0) * 1e9)
-    assert src.status().loops == 100
+    assert src.progress().loops == 100
 
 
 def test_events_are_replayed_in_order_on_the_replay_clock() -> None:
@@ -177,7 +177,7 @@ def test_events_are_replayed_in_order_on_the_replay_clock() -> None:
     assert log[i][1] == pytest.approx(t_disc)
     assert all(e[1] < t_disc for e in log[:i]) and all(e[1] >= t_disc for e in log[i + 1 :])
     assert [e[1] for e in src.poll_events()] == ["disconnect"]
-    assert src.status().events == 3
+    assert src.progress().events == 3
 
 
 def test_recorded_calibration_times_drive_the_replay_clock(tmp_path: Path) -> None:
@@ -203,7 +203,7 @@ def test_advance_to_steps_on_recording_time() -> None:
     got = _collect(src.buffer)
     src.advance_to(0.1)
     assert len(got) == int(np.sum(rec.t_s - ORIGIN_S <= 0.1 + 1e-12))
-    assert src.status().position_s == pytest.approx(0.1)
+    assert src.progress().position_s == pytest.approx(0.1)
 
 
 def test_shared_buffer_missing_channel_is_skipped_and_stop_releases() -> None:
@@ -211,14 +211,23 @@ def test_shared_buffer_missing_channel_is_skipped_and_stop_releases() -> None:
     buffer = LatestSampleBuffer([13, 14, 16])
     src = ReplaySource(rec, speed=None, buffer=buffer, clock=FakeClock())
     src.pump()
-    assert src.status().skipped_channels == 10  # channel 15 is not in the buffer
+    assert src.progress().skipped_channels == 10  # channel 15 is not in the buffer
     assert buffer.latest(16) is None and buffer.latest(13) is not None
     src.stop()
-    assert src.status().state == "stopped"
+    assert src.progress().state == "stopped"
     with pytest.raises(RuntimeError, match="stopped"):
         src.pump()
     again = ReplaySource(rec, speed=None, buffer=buffer, clock=FakeClock())  # writers free again
     assert again.pump() == 20
+
+
+def test_status_is_one_entry_like_other_sources() -> None:
+    from imumocap.sensors.source import SampleSource
+
+    src = ReplaySource(_recording(n_per=3), clock=FakeClock())
+    assert isinstance(src, SampleSource)
+    (entry,) = src.status()
+    assert entry == src.progress() and entry.state == "ready" and entry.total == 9
 
 
 def test_bad_arguments() -> None:
@@ -231,4 +240,4 @@ def test_bad_arguments() -> None:
     with pytest.raises(ValueError, match="no duration"):
         ReplaySource(empty, loop=True)
     src = ReplaySource(empty, clock=FakeClock())
-    assert src.pump() == 0 and src.status().state == "finished"
+    assert src.pump() == 0 and src.progress().state == "finished"

@@ -69,6 +69,11 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg,
         choices=("imurec", "csv"),
         help="file format (default: from OUT's extension, else imurec)",
     )
+    p.add_argument(
+        "--imu",
+        action="store_true",
+        help="CSV: add accelerometer and gyroscope columns (the native format always has them)",
+    )
     p.add_argument("--overwrite", action="store_true", help="replace OUT if it exists")
     p.add_argument("--quiet", action="store_true", help="no status line")
     p.set_defaults(func=run)
@@ -266,7 +271,9 @@ def run(args: argparse.Namespace) -> int:
         ),
     }
     if fmt == "csv":
-        recorder: Recorder = CsvRecorder(out, overwrite=args.overwrite)
+        recorder: Recorder = CsvRecorder(
+            out, imu_columns=args.imu, device_time=True, overwrite=args.overwrite
+        )
     else:
         recorder = Recorder(
             out,

@@ -256,7 +256,12 @@ class ReplaySource:
     def __exit__(self, *exc: object) -> None:
         self.stop()
 
-    def status(self) -> ReplayStatus:
+    def status(self) -> tuple[ReplayStatus]:
+        """One entry per producer, like every sample source (see ``SampleSource``): here one."""
+        return (self.progress(),)
+
+    def progress(self) -> ReplayStatus:
+        """Where the replay is (the one entry of :meth:`status`)."""
         return ReplayStatus(
             state=self._state,
             position_s=self._position_s,
