@@ -125,18 +125,10 @@ class ReplaySource:
         self._period_s = self.duration_s + _mean_interval_s(rec)
         if self.loop and self._period_s <= 0.0:
             raise ValueError("cannot loop a recording with no duration")
-        # Plain Python rows, made once: publishing is a per-sample Python call anyway.
-        self._channel = rec.channel.tolist()
-        self._q = [tuple(r) for r in rec.q_ref_sensor.tolist()]
-        self._device = [None if d < 0 else d for d in rec.device_t_us.tolist()]
-        finite_a = np.isfinite(rec.accel).all(axis=1).tolist()
-        finite_g = np.isfinite(rec.gyro).all(axis=1).tolist()
-        self._accel = [
-            tuple(a) if ok else None for a, ok in zip(rec.accel.tolist(), finite_a, strict=True)
-        ]
-        self._gyro = [
-            tuple(g) if ok else None for g, ok in zip(rec.gyro.tolist(), finite_g, strict=True)
-        ]
+        # Rows become Python tuples block by block as they are published (an hour of samples
+        # as tuples up front would take gigabytes).
+        self._accel_ok = np.isfinite(rec.accel).all(axis=1)
+        self._gyro_ok = np.isfinite(rec.gyro).all(axis=1)
         self._writers: dict[int, ChannelWriter] = {}
         for ch in rec.channels():
             if ch in self.buffer.channels:
@@ -348,19 +340,38 @@ class ReplaySource:
     def _publish_samples(self, start: int, stop: int) -> int:
         if stop <= start:
             return 0
+        rec = self.recording
+        sl = slice(start, stop)
+        assert self._anchor_s is not None
+        speed = 1.0 if self.speed is None else self.speed
+        # Same arithmetic as _stamp_ns, element by element (np.rint rounds like round()).
+        stamps = np.rint(
+            (self._anchor_s + (self._pass * self._period_s + self._rel_s[sl]) / speed) * 1e9
+        ).astype(np.int64)
+        rows = zip(
+            rec.channel[sl].tolist(),
+            rec.q_ref_sensor[sl].tolist(),
+            stamps.tolist(),
+            rec.device_t_us[sl].tolist(),
+            rec.accel[sl].tolist(),
+            self._accel_ok[sl].tolist(),
+            rec.gyro[sl].tolist(),
+            self._gyro_ok[sl].tolist(),
+            strict=True,
+        )
         writers = self._writers
         n = 0
-        for i in range(start, stop):
-            w = writers.get(self._channel[i])
+        for ch, q, t_ns, dev, acc, acc_ok, gyr, gyr_ok in rows:
+            w = writers.get(ch)
             if w is None:
                 self._skipped += 1
                 continue
             w.publish(
-                self._q[i],
-                self._stamp_ns(self._rel_s[i]),
-                self._device[i],
-                self._accel[i],
-                self._gyro[i],
+                (q[0], q[1], q[2], q[3]),
+                t_ns,
+                None if dev < 0 else dev,
+                (acc[0], acc[1], acc[2]) if acc_ok else None,
+                (gyr[0], gyr[1], gyr[2]) if gyr_ok else None,
             )
             n += 1
         self._published += n
