@@ -700,6 +700,9 @@ class Recorder:
     def close(self) -> None:
         """Write what is queued, the end chunk, fsync and close. Idempotent.
 
+        Samples queued before ``close`` is called are written; a sample that a reader thread
+        hands over while ``close`` runs may be dropped (stop or detach the source first).
+
         Raises
         ------
         RecordingError
