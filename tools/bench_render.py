@@ -70,12 +70,23 @@ def time_frames(target, renderer, pose, cam, game, hud, frames: int, present=Non
         target.ctx.finish()
         times.append(time.perf_counter() - t0)
     cpu_ms = (time.process_time() - cpu0) * 1e3 / frames
+    # Throughput without waiting for each frame: llvmpipe rasterises frame N on its worker
+    # threads while the main thread prepares frame N+1 (what a window with a swap chain does).
+    t0 = time.perf_counter()
+    for _ in range(frames):
+        renderer.draw(pose, cam, game, hud)
+        if present is not None:
+            present()
+        target.ctx.flush() if hasattr(target.ctx, "flush") else None
+    target.ctx.finish()
+    pipelined_ms = (time.perf_counter() - t0) * 1e3 / frames
     ms = np.asarray(times) * 1e3
     med = float(np.median(ms))
     return {
         # CPU time of all of the process's threads (llvmpipe rasterises on worker threads) per
         # frame: much less sensitive than wall time to other jobs sharing the cores.
         "cpu_ms_per_frame": round(cpu_ms, 3),
+        "pipelined_ms_per_frame": round(pipelined_ms, 3),
         "median_ms": round(med, 3),
         "p99_ms": round(float(np.percentile(ms, 99)), 3),
         "median_fps": round(1e3 / med, 1),
@@ -166,7 +177,8 @@ def main() -> None:
         r = offscreen(size, args.frames, samples, shadow_px, hud_on)
         result["offscreen"][name] = r
         print(f"offscreen {name:18s} median {r['median_ms']:7.2f} ms ({r['median_fps']:6.1f} fps)"
-              f"  p99 {r['p99_ms']:7.2f} ms  cpu {r['cpu_ms_per_frame']:7.2f} ms  samples {r['samples']}  draw calls {r['draw_calls']}")  # fmt: skip
+              f"  p99 {r['p99_ms']:7.2f} ms  cpu {r['cpu_ms_per_frame']:7.2f} ms"
+              f"  pipelined {r['pipelined_ms_per_frame']:7.2f} ms  samples {r['samples']}  draw calls {r['draw_calls']}")  # fmt: skip
     if not args.no_window:
         w = window(size, args.frames, defaults.samples)
         result["window"] = w

@@ -204,7 +204,7 @@ def create_offscreen(
     try:
         import moderngl
 
-        ctx = moderngl.create_standalone_context(require=330, backend="egl")
+        ctx = moderngl.create_standalone_context(require=330, backend="egl")  # type: ignore[arg-type]
         global _egl_used
         _egl_used = True
     except Exception as e:

@@ -292,6 +292,9 @@ def help_lines() -> list[Line]:
 # ---------------------------------------------------------------------------------------------
 # GL side
 
+#: A visible panel: name, cache key, rasteriser, placement (w, h) -> top-left pixel.
+Panel = tuple[str, Any, Callable[[], Any], Callable[[int, int], tuple[int, int]]]
+
 
 class HudRenderer:
     """Draws a :class:`HudState` over the frame; panels are cached textures."""
@@ -335,12 +338,12 @@ class HudRenderer:
         self._cache[name] = (key, tex, size)
         return tex, size
 
-    def panels(self, state: HudState, size: tuple[int, int]) -> list[tuple[str, Any, Callable[[], Any], Callable[[int, int], tuple[int, int]]]]:  # fmt: skip
+    def panels(self, state: HudState, size: tuple[int, int]) -> list[Panel]:
         """(name, cache key, rasteriser, placement(w, h) -> top-left) of each visible panel."""
         width, height = size
         px = self._px(height)
         margin = px
-        out = []
+        out: list[Panel] = []
         status = status_lines(state)
         if status:
             out.append(("status", (px, tuple(status)), lambda: text_panel(status, px),

@@ -19,6 +19,8 @@ Array = NDArray[np.float32]
 BOX_VERTEX_FLOATS = 6
 #: Floats per room vertex: position (3), normal (3), colour (3), grid weight (1).
 ROOM_VERTEX_FLOATS = 10
+#: The room's first vertices are the floor (one quad), which the renderer draws on its own.
+FLOOR_VERTICES = 6
 
 
 def rounded_box(segments: int = 4) -> tuple[Array, NDArray[np.uint32]]:

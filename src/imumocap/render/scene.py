@@ -460,26 +460,36 @@ class Renderer:
                 index_buffer=g["ibo"],
                 index_element_size=4,
             )
+            # The shadow pass draws every group with the coarsest mesh: a shadow's soft edge
+            # hides the facets, and it halves the pass's (single-threaded) vertex work.
             g["vao_shadow"] = ctx.vertex_array(
                 self.prog_shadow,
                 [
-                    (g["vbo"], "3f 3f", "in_corner", "in_normal"),
+                    (
+                        self._groups[0]["vbo"] if self._groups else g["vbo"],
+                        "3f 3f",
+                        "in_corner",
+                        "in_normal",
+                    ),  # fmt: skip
                     (g["inst"], "4f 4f 4f 4f 4f 32x/i", *inst_names),
                 ],
-                index_buffer=g["ibo"],
+                index_buffer=self._groups[0]["ibo"] if self._groups else g["ibo"],
                 index_element_size=4,
             )
             self._groups.append(g)
+        # The room: the floor (first quad of the mesh) with the fine grid, the rest with the
+        # coarse one; one static vertex buffer, two draws.
         room = meshes.room()
         self.room_vbo = ctx.buffer(room.tobytes())
-        self.vao_room = ctx.vertex_array(
-            self.prog_room,
-            [(self.room_vbo, "3f 3f 3f 1f", "in_pos", "in_normal", "in_colour", "in_grid")],
-        )
+        self.prog_floor = _program(ctx, "room.vert", "room.frag", ("FLOOR",))
+        room_attrs = ("3f 3f 3f 1f", "in_pos", "in_normal", "in_colour", "in_grid")
+        self.vao_floor = ctx.vertex_array(self.prog_floor, [(self.room_vbo, *room_attrs)])
+        self.vao_room = ctx.vertex_array(self.prog_room, [(self.room_vbo, *room_attrs)])
+        self.room_vertices = len(room)
 
         self.shadow_px = int(self.params.shadow_map_px)
-        self.shadow_tex = None
-        self.shadow_fbo = None
+        self.shadow_tex: Any = None
+        self.shadow_fbo: Any = None
         if self.shadow_px > 0:
             self.shadow_tex = ctx.depth_texture((self.shadow_px, self.shadow_px))
             self.shadow_tex.compare_func = "<="
@@ -489,7 +499,7 @@ class Renderer:
             self.shadow_fbo = ctx.framebuffer(depth_attachment=self.shadow_tex)
 
         _set(self.prog_overlay, "u_shadow_tone", SHADOW_TONE)
-        for prog in (self.prog_bodies, self.prog_room, self.prog_overlay):
+        for prog in (self.prog_bodies, self.prog_room, self.prog_floor, self.prog_overlay):
             _set(prog, "u_light_dir_world", tuple(LIGHT_DIR_WORLD))
             _set(prog, "u_light_colour", LIGHT)
             _set(prog, "u_sky_colour", SKY)
@@ -578,7 +588,7 @@ class Renderer:
         fbo.use()
         fbo.clear(*CLEAR_COLOUR, depth=1.0)
         eye = tuple(float(x) for x in camera.eye_world)
-        for prog in (self.prog_room, self.prog_bodies, self.prog_overlay):
+        for prog in (self.prog_room, self.prog_floor, self.prog_bodies, self.prog_overlay):
             _set(prog, "u_view_proj", to_gl(view_proj))
             _set(prog, "u_light_view_proj", to_gl(light_vp))
             _set(prog, "u_eye_world", eye)
@@ -589,8 +599,11 @@ class Renderer:
                 g["vao"].render(instances=g["n"])
                 self.draw_calls += 1
         ctx.disable(mgl.CULL_FACE)  # walls are seen from both sides
-        self.vao_room.render()
-        self.draw_calls += 1
+        self.vao_floor.render(vertices=meshes.FLOOR_VERTICES)
+        self.vao_room.render(
+            vertices=self.room_vertices - meshes.FLOOR_VERTICES, first=meshes.FLOOR_VERTICES
+        )
+        self.draw_calls += 2
         if self.shadow_fbo is not None:
             patch = shadow_patch_world(rows, light_vp)
             if patch is not None:
@@ -615,7 +628,7 @@ class Renderer:
                 g[key].release()
         for obj in (
             self.vao_overlay, self.overlay_vbo, self.prog_overlay,
-            self.vao_room, self.room_vbo, self.prog_bodies, self.prog_room, self.prog_shadow,
+            self.vao_room, self.vao_floor, self.prog_floor, self.room_vbo, self.prog_bodies, self.prog_room, self.prog_shadow,
             self.shadow_fbo, self.shadow_tex,
         ):  # fmt: skip
             if obj is not None:
