@@ -462,18 +462,14 @@ class Renderer:
             )
             # The shadow pass draws every group with the coarsest mesh: a shadow's soft edge
             # hides the facets, and it halves the pass's (single-threaded) vertex work.
+            coarse = self._groups[0] if self._groups else g
             g["vao_shadow"] = ctx.vertex_array(
                 self.prog_shadow,
                 [
-                    (
-                        self._groups[0]["vbo"] if self._groups else g["vbo"],
-                        "3f 3f",
-                        "in_corner",
-                        "in_normal",
-                    ),  # fmt: skip
+                    (coarse["vbo"], "3f 3f", "in_corner", "in_normal"),
                     (g["inst"], "4f 4f 4f 4f 4f 32x/i", *inst_names),
                 ],
-                index_buffer=self._groups[0]["ibo"] if self._groups else g["ibo"],
+                index_buffer=coarse["ibo"],
                 index_element_size=4,
             )
             self._groups.append(g)
