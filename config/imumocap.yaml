@@ -126,7 +126,7 @@ render:
   software_samples: 0       # multisampling on a CPU rasteriser (llvmpipe), where it is slow
   camera: third_person      # third_person | first_person | orbit
   fov_deg: 60.0             # vertical field of view
-  shadow_map_px: 1024       # shadow map side (0 = no shadows)
+  shadow_map_px: 512        # shadow map side (0 = no shadows)
   shadow_extent_m: 6.0      # floor square around the avatar that receives its shadow
   self_shadow: false        # the avatar shadows itself too (one more lookup per avatar pixel)
   hud_font_px: 16           # HUD body text height; the rest of the HUD scales with it

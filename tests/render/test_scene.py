@@ -282,3 +282,28 @@ def test_draw_calls_stay_few_with_many_pieces(gl_target, skeleton, poses):
     # keeps it independent of the number of bodies.
     assert r.draw_calls == 7
     r.release()
+
+
+@pytest.mark.gl
+def test_the_laser_beam_casts_no_shadow(gl_target, skeleton, poses):
+    size = (200, 150)
+    camera = Camera(np.array([2.5, -1.0, 2.2]), np.array([0.0, 1.0, 0.6]), fov_deg=60.0)
+    pose = poses["attention"]
+    a, b = np.array([0.3, 0.3, 1.0]), np.array([0.3, 2.3, 1.0])
+    off = GameView(laser_firing=False, laser_from=a, laser_to=b)
+    on = GameView(laser_firing=True, laser_from=a, laser_to=b)
+    img_off = _render(gl_target, skeleton, pose, camera, off, size=size)
+    img_on = _render(gl_target, skeleton, pose, camera, on, size=size)
+    changed = np.any(img_off != img_on, axis=-1)
+    from imumocap.render.scene import Bodies
+
+    beam = Bodies()
+    game_bodies(on, beam)
+    c0, r0, c1, r1 = _projected_box(camera, body_corners_world(beam.array()).reshape(-1, 3),
+                                    size, pad=2)  # fmt: skip
+    allowed = np.zeros_like(changed)
+    allowed[max(r0, 0) : r1, max(c0, 0) : c1] = True
+    assert changed.sum() > 40  # the beam shows
+    if (changed & ~allowed).any():
+        write_failure("laser_shadow", img_on, img_off)
+        pytest.fail(f"{int((changed & ~allowed).sum())} pixels changed outside the beam itself")

@@ -21,7 +21,7 @@ class RenderParams:
     #: Vertical field of view of every camera.
     fov_deg: float = field(default=60.0, metadata={"min": 10.0, "max": 150.0})
     #: Side of the square shadow map (0 = no shadows).
-    shadow_map_px: int = field(default=1024, metadata={"min": 0, "max": 8192, "unit": "px"})
+    shadow_map_px: int = field(default=512, metadata={"min": 0, "max": 8192, "unit": "px"})
     #: Side of the square floor area around the avatar that receives its shadow.
     shadow_extent_m: float = field(default=6.0, metadata={"min": 1.0, "max": 100.0, "unit": "m"})
     #: The avatar's shadow also falls on the avatar itself (costs a shadow-map lookup per

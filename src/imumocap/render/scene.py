@@ -42,6 +42,8 @@ Array = NDArray[np.float64]
 #: emission, shininess and two spare (4).
 INSTANCE_FLOATS = 28
 MAX_INSTANCES = 1024
+#: Parts that cast no shadow (the laser beam is light).
+NO_SHADOW = frozenset({"laser"})
 BOX_SEGMENTS = 1
 SPHERE_SEGMENTS = 2
 
@@ -139,19 +141,24 @@ class Bodies:
         shininess: float = 48.0,
     ) -> None:
         """Add one rounded box with rotation ``r_world`` (3x3) centred at ``p_world``."""
-        model = np.eye(4)
-        model[:3, :3] = r_world
-        model[:3, 3] = p_world
-        he = np.asarray(half_extent_m, dtype=np.float64)
-        row = np.empty(INSTANCE_FLOATS)
-        row[:16] = model.T.ravel()  # column-major, as the shader's mat4 columns
-        row[16:19] = he
-        row[19] = min(radius_m, float(he.min()))
+        row = np.zeros(INSTANCE_FLOATS)
+        # Column-major model matrix, as the shader's mat4 columns: R's columns, then (p, 1).
+        row[:12].reshape(3, 4)[:, :3] = np.asarray(r_world).T
+        row[12:15] = p_world
+        row[15] = 1.0
+        row[16:19] = half_extent_m
+        row[19] = min(radius_m, float(row[16:19].min()))
         row[20:23] = colour
         row[23] = metal
-        row[24:28] = (emission, shininess, 0.0, 0.0)
+        row[24] = emission
+        row[25] = shininess
         self.rows.append(row)
         self.names.append(name)
+
+    def extend(self, name: str, rows: NDArray[np.float64]) -> None:
+        """Add ready-made instance rows ``(N, INSTANCE_FLOATS)``."""
+        self.rows.extend(rows)
+        self.names.extend([name] * len(rows))
 
     def array(self) -> NDArray[np.float32]:
         if not self.rows:
@@ -304,11 +311,21 @@ def game_bodies(game_view: Any, out: Bodies) -> None:
         out.add("target", np.eye(3), p + np.array([0, -0.55 * radius, 0]),
                 (0.45 * radius, 0.5 * radius, 0.45 * radius), 0.45 * radius, (1.0, 0.95, 0.85),
                 metal=0.2, emission=0.35)  # fmt: skip
-    for piece in getattr(game_view, "pieces", ()) or ():
-        he = 0.5 * float(piece.size)
-        q = quat.normalize(np.asarray(piece.q_world_piece, dtype=np.float64))
-        out.add("piece", quat.to_matrix(q), np.asarray(piece.position, dtype=np.float64),
-                (he, he, he), 0.15 * he, TARGET_RED, metal=0.5, emission=0.3)  # fmt: skip
+    pieces = getattr(game_view, "pieces", ()) or ()
+    if len(pieces):
+        # All pieces at once (there may be hundreds).
+        p = np.array([piece.position for piece in pieces], dtype=np.float64)
+        q = quat.normalize(np.array([piece.q_world_piece for piece in pieces], dtype=np.float64))
+        he = 0.5 * np.array([piece.size for piece in pieces], dtype=np.float64)
+        rows = np.zeros((len(pieces), INSTANCE_FLOATS))
+        rows[:, :12].reshape(-1, 3, 4)[:, :, :3] = quat.to_matrix(q).transpose(0, 2, 1)
+        rows[:, 12:15] = p
+        rows[:, 15] = 1.0
+        rows[:, 16:19] = he[:, None]
+        rows[:, 19] = 0.15 * he
+        rows[:, 20:23] = TARGET_RED
+        rows[:, 23:26] = (0.5, 0.3, 48.0)
+        out.extend("piece", rows)
     if not getattr(game_view, "laser_firing", False):
         return
     a, b = getattr(game_view, "laser_from", None), getattr(game_view, "laser_to", None)
@@ -450,6 +467,7 @@ class Renderer:
                 "ibo": ctx.buffer(mesh_i.tobytes()),
                 "inst": ctx.buffer(reserve=MAX_INSTANCES * INSTANCE_FLOATS * 4, dynamic=True),
                 "n": 0,
+                "n_cast": 0,
             }
             g["vao"] = ctx.vertex_array(
                 self.prog_bodies,
@@ -554,9 +572,15 @@ class Renderer:
         game_bodies(game_view, bodies)
         rows = bodies.array()
         sphere = is_sphere(rows)
+        no_shadow = np.array([n in NO_SHADOW for n in bodies.names], dtype=bool)
         for g, pick in zip(self._groups, (~sphere, sphere), strict=True):
-            part = rows[pick][:MAX_INSTANCES]
+            # Shadow casters first, so the shadow pass draws the first n_cast instances; the
+            # laser beam is light, it casts no shadow.
+            part = rows[pick]
+            casts = ~no_shadow[pick]
+            part = np.concatenate([part[casts], part[~casts]])[:MAX_INSTANCES]
             g["n"] = int(part.shape[0])
+            g["n_cast"] = min(int(casts.sum()), g["n"])
             if g["n"]:
                 g["inst"].write(part.tobytes())
         self.last_bodies = bodies
@@ -574,8 +598,8 @@ class Renderer:
             _set(self.prog_shadow, "u_light_view_proj", to_gl(light_vp))
             ctx.disable(mgl.CULL_FACE)
             for g in self._groups:
-                if g["n"]:
-                    g["vao_shadow"].render(instances=g["n"])
+                if g["n_cast"]:
+                    g["vao_shadow"].render(instances=g["n_cast"])
                     self.draw_calls += 1
             ctx.enable(mgl.CULL_FACE)
             self.shadow_tex.use(location=0)
@@ -601,7 +625,7 @@ class Renderer:
         )
         self.draw_calls += 2
         if self.shadow_fbo is not None:
-            patch = shadow_patch_world(rows, light_vp)
+            patch = shadow_patch_world(rows[~no_shadow], light_vp)
             if patch is not None:
                 self.overlay_vbo.write(patch.astype(np.float32).tobytes())
                 ctx.enable(mgl.BLEND)
