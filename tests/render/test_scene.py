@@ -238,6 +238,8 @@ def test_rotating_only_the_right_upper_arm_changes_only_the_arm_and_its_shadow(
         c0, r0, c1, r1 = _projected_box(camera, np.vstack([corners, ground]), size, pad=2)
         allowed[max(r0, 0) : r1, max(c0, 0) : c1] = True
     outside = changed & ~allowed
+    # The check means something only if the allowed region is a small part of the image.
+    assert allowed.mean() < 0.25
     if outside.any():
         marked = img_b.copy()
         marked[outside] = (255, 0, 255)
