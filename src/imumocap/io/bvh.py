@@ -368,6 +368,7 @@ def read_bvh_motion(path: str | os.PathLike[str]) -> tuple[BvhMotion, Skeleton]:
     p = Path(path)
     if not p.exists():
         raise ImuMocapError(f"{p}: no such BVH file")
+    _precheck(p)
     try:
         container = bvhio.readAsBvh(str(p))
         root = bvhio.readAsHierarchy(str(p))
@@ -444,6 +445,21 @@ def read_bvh_motion(path: str | os.PathLike[str]) -> tuple[BvhMotion, Skeleton]:
     )
     motion = BvhMotion(np.arange(n) * dt, quat.canonical(q_world), p_world_root, p.stem)
     return motion, skeleton
+
+
+def _precheck(p: Path) -> None:
+    """Reject text bvhio would loop on or misread (it has no error path for truncated files)."""
+    try:
+        text = p.read_text(encoding="utf-8", errors="replace")
+    except OSError as e:
+        raise ParseError(f"{p}: cannot read: {e.strerror}") from None
+    head, sep, motion = text.partition("MOTION")
+    if not head.lstrip().startswith("HIERARCHY") or not sep:
+        raise ParseError(f"{p}: not a BVH file (needs HIERARCHY ... MOTION)")
+    if head.count("{") != head.count("}") or head.count("{") == 0:
+        raise ParseError(f"{p}: BVH hierarchy braces do not balance")
+    if "Frames:" not in motion or "Frame Time:" not in motion:
+        raise ParseError(f"{p}: BVH MOTION block lacks Frames: / Frame Time:")
 
 
 #: Parent bone of the bones that attach away from their parent's tip.
