@@ -46,6 +46,9 @@ MAX_INSTANCES = 1024
 NO_SHADOW = frozenset({"laser"})
 BOX_SEGMENTS = 1
 SPHERE_SEGMENTS = 2
+#: Spheres at least this big (the target) get a finer mesh: they fill much of the screen.
+BIG_SPHERE_M = 0.08
+BIG_SPHERE_SEGMENTS = 6
 
 # Robot palette (display-space RGB) and material (metalness, shininess).
 STEEL = (0.74, 0.76, 0.80)
@@ -454,13 +457,14 @@ class Renderer:
         self.prog_room = _program(ctx, "room.vert", "room.frag")
         self.prog_shadow = _program(ctx, "shadow.vert", "shadow.frag")
 
-        # Two tessellations of the one rounded-box mesh: boxes only round their (small) edges,
-        # so one 45-degree bevel per edge with smooth normals suffices; spheres show their whole
-        # outline and get two segments per 45 degrees. llvmpipe transforms vertices on one
-        # thread, so the triangle count sets the cost of both the main and the shadow pass.
+        # Three tessellations of the one rounded-box mesh: boxes only round their (small)
+        # edges, so one 45-degree bevel per edge with smooth normals suffices; joint spheres
+        # show their whole outline and get two segments per 45 degrees; the few big spheres
+        # (the target) get six. llvmpipe transforms vertices on one thread, so the triangle
+        # count sets the cost of both the main and the shadow pass.
         self._groups: list[dict[str, Any]] = []
         inst_names = ("i_model0", "i_model1", "i_model2", "i_model3", "i_extent")
-        for segments in (BOX_SEGMENTS, SPHERE_SEGMENTS):
+        for segments in (BOX_SEGMENTS, SPHERE_SEGMENTS, BIG_SPHERE_SEGMENTS):
             mesh_v, mesh_i = meshes.rounded_box(segments)
             g: dict[str, Any] = {
                 "vbo": ctx.buffer(mesh_v.tobytes()),
@@ -572,8 +576,10 @@ class Renderer:
         game_bodies(game_view, bodies)
         rows = bodies.array()
         sphere = is_sphere(rows)
+        big = sphere & (rows[:, 19] >= BIG_SPHERE_M)
+        groups = (~sphere, sphere & ~big, big)
         no_shadow = np.array([n in NO_SHADOW for n in bodies.names], dtype=bool)
-        for g, pick in zip(self._groups, (~sphere, sphere), strict=True):
+        for g, pick in zip(self._groups, groups, strict=True):
             # Shadow casters first, so the shadow pass draws the first n_cast instances; the
             # laser beam is light, it casts no shadow.
             part = rows[pick]
