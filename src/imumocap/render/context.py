@@ -1,9 +1,9 @@
 """GL contexts and render targets: off-screen (EGL) or a glfw window, one interface.
 
 Both targets render into their own framebuffer (multisampled where the context offers it) and
-resolve it into a plain colour framebuffer; :meth:`RenderTarget.read_pixels` reads the resolved
-image. A window then blits that image to its screen and swaps. The :class:`~imumocap.render.scene.
-Renderer` draws into either without knowing which.
+resolve it, by a full-screen draw, into a plain colour texture; :meth:`RenderTarget.read_pixels`
+reads that image. A window then copies it to its back buffer and swaps. The
+:class:`~imumocap.render.scene.Renderer` draws into either without knowing which.
 
 Only the main thread may touch a window (GLFW requires it). Window input is not handled here:
 glfw callbacks push :class:`InputEvent` values onto a queue that the app drains at the top of
