@@ -119,8 +119,11 @@ def test_real_window_under_xvfb_matches_offscreen(xvfb_display, gl_target, skele
             if got:
                 break
             win._glfw.wait_events_timeout(0.05)
-        if got:
-            assert win.size == (got[-1].width, got[-1].height)
+        assert got, "no resize event within 5 s"
+        assert (got[-1].width, got[-1].height) == (200, 150)
+        assert win.size == (200, 150)
+        r.draw(poses["stride"], GOLDEN_CAMERA)
+        assert win.read_pixels().shape == (150, 200, 3)
         r.release()
     finally:
         win.release()
