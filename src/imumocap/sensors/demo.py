@@ -1,0 +1,355 @@
+"""The built-in demo performer: a virtual player wearing ten virtual sensors (no hardware).
+
+The performance is real motion: the shipped DeepMimic walk clip (motion-capture derived), looped,
+then scripted moves that the walk clip lacks:
+
+1. the calibration poses of the default wizard schedule, from the moment the source starts:
+   attention (sampled at 4 s), modified T-pose (8 s), attention again (12 s), each held with a
+   little imperfection;
+2. then, looping forever: walking, stopping, a crouch (thighs forward, shins back, the torso
+   leaning a little: the foot-anchored solver lowers the body), standing up, pointing (the right
+   arm raised straight toward the screen, the game's aim), lowering the arm, walking again.
+
+The sensor readings come from :func:`imumocap.eval.simulate.simulate` with
+:meth:`~imumocap.eval.simulate.ErrorModel.mild`: random reference headings and mountings (which
+the calibration removes), small noise and drift. Everything is precomputed at construction
+(about 40 s of ten 100 Hz streams, a few MB); :meth:`DemoSource.pump` publishes what is due on the
+given clock (deterministic, for tests and the app's frame loop) and :meth:`DemoSource.start`
+runs the same pump on a thread at about 100 Hz on the real clock.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any, NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+
+from imumocap.bones import BONE_INDEX, BONES, N_BONES
+from imumocap.config import Config
+from imumocap.geometry import quat
+from imumocap.sensors.buffer import ChannelWriter, LatestSampleBuffer
+
+Array = NDArray[np.float64]
+
+#: Rate of the precomputed performance and of the sensors.
+RATE_HZ = 100.0
+#: Walk cycles in each pass of the loop.
+WALK_CYCLES = 6
+
+
+class DemoStatus(NamedTuple):
+    """What the demo performer is doing (an immutable snapshot for the UI)."""
+
+    name: str
+    #: ``"ready"``, ``"playing"`` or ``"stopped"``.
+    state: str
+    #: Performance time, seconds since the first pump.
+    position_s: float
+    #: What the performer does now: ``calibration``, ``walk``, ``crouch``, ``point``, ...
+    activity: str
+    #: Completed passes of the activity loop.
+    loops: int
+    published: int
+
+
+@dataclass(frozen=True)
+class Performance:
+    """The truth of one pass of the activity loop: ``t_s (T,)``, ``q_world_bone (T, 10, 4)``,
+    ``p_world_root (T, 3)``, and the activity segments ``(start_s, name)``."""
+
+    t_s: Array
+    q_world_bone: Array
+    p_world_root: Array
+    segments: tuple[tuple[float, str], ...]
+    loop: bool = True
+    name: str = "demo"
+
+
+def _pose(**rotvec_deg: tuple[float, float, float]) -> Array:
+    q = np.tile(quat.IDENTITY, (N_BONES, 1))
+    for bone, rv in rotvec_deg.items():
+        q[BONE_INDEX[bone]] = quat.from_rotvec(np.radians(rv))
+    return q
+
+
+#: Attention: every bone as in the rest pose.
+ATTENTION = _pose()
+#: A crouch: thighs 70 deg forward (about +X lifts the knees toward the screen), shins 20 deg
+#: back, the torso leaning 20 deg forward and the arms a little forward for balance.
+CROUCH = _pose(
+    thigh_l=(70.0, 0.0, 0.0),
+    thigh_r=(70.0, 0.0, 0.0),
+    shin_l=(-20.0, 0.0, 0.0),
+    shin_r=(-20.0, 0.0, 0.0),
+    torso=(-20.0, 0.0, 0.0),
+    pelvis=(-10.0, 0.0, 0.0),
+    upper_arm_l=(30.0, 0.0, 0.0),
+    upper_arm_r=(30.0, 0.0, 0.0),
+    forearm_l=(40.0, 0.0, 0.0),
+    forearm_r=(40.0, 0.0, 0.0),
+)
+#: Pointing: the right arm raised straight toward the screen (+90 deg about +X turns the hanging
+#: arm (0, 0, -1) to (0, 1, 0)), slightly up.
+POINT = _pose(upper_arm_r=(95.0, 0.0, 0.0), forearm_r=(95.0, 0.0, 0.0))
+
+
+def _blend(q_from: Array, q_to: Array, duration_s: float, rate_hz: float) -> Array:
+    n = max(round(duration_s * rate_hz), 1)
+    u = (np.arange(1, n + 1) / n)[:, None]
+    u = u * u * (3.0 - 2.0 * u)
+    return quat.slerp(q_from[None], q_to[None], u)
+
+
+def build_performance(rate_hz: float = RATE_HZ, walk_cycles: int = WALK_CYCLES) -> Performance:
+    """One pass of the activity loop, starting and ending in the walk clip's first frame."""
+    from imumocap.motion.deepmimic import load_deepmimic, loop, resample, shipped_clip
+
+    walk = resample(loop(load_deepmimic(shipped_clip("walk")), walk_cycles), rate_hz)
+    parts: list[Array] = [walk.q_world_bone]
+    segments: list[tuple[float, str]] = [(0.0, "walk")]
+
+    def t_now() -> float:
+        return sum(p.shape[0] for p in parts) / rate_hz
+
+    def go(target: Array, duration_s: float, name: str | None = None) -> None:
+        if name is not None:
+            segments.append((t_now(), name))
+        parts.append(_blend(parts[-1][-1], target, duration_s, rate_hz))
+
+    def hold(duration_s: float) -> None:
+        n = round(duration_s * rate_hz)
+        parts.append(np.repeat(parts[-1][-1:], n, axis=0))
+
+    go(ATTENTION, 1.0, "stand")
+    hold(0.5)
+    go(CROUCH, 1.5, "crouch")
+    hold(1.5)
+    go(ATTENTION, 1.5, "stand")
+    hold(0.5)
+    go(POINT, 1.0, "point")
+    hold(3.0)
+    go(ATTENTION, 1.0, "stand")
+    go(walk.q_world_bone[0], 1.0, "walk")
+    q = np.concatenate(parts)
+    t = np.arange(q.shape[0]) / rate_hz
+    # The root is not seen by the sensors; the walk's path, then standing where it stopped.
+    p = np.empty((q.shape[0], 3))
+    n_walk = walk.q_world_bone.shape[0]
+    p[:n_walk] = walk.p_world_root
+    p[n_walk:] = walk.p_world_root[-1]
+    return Performance(t, quat.normalize(q), p, tuple(segments))
+
+
+class DemoSource:
+    """The demo performer as a sample source (``.buffer``, ``start``, ``stop``, ``status``).
+
+    Parameters
+    ----------
+    config : Config, optional
+        Channels (the buffer holds :attr:`Config.channels` in bone order) and calibration poses.
+    clock : callable returning seconds, optional
+        Clock of :meth:`pump` without an argument and of the thread (default
+        ``time.monotonic``; sample times are ``round(clock_s * 1e9)`` ns, so with the default
+        clock they share ``time.monotonic_ns``'s time base like live samples).
+    seed : int
+        Seed of the error model's random draws.
+    model : ErrorModel, optional
+        Sensor errors (default :meth:`ErrorModel.mild` with ``seed``).
+    """
+
+    def __init__(
+        self,
+        config: Config | None = None,
+        clock: Callable[[], float] = time.monotonic,
+        seed: int = 0,
+        model: Any = None,
+        buffer: LatestSampleBuffer | None = None,
+    ) -> None:
+        from imumocap.eval.simulate import ErrorModel, simulate
+
+        cfg = config if config is not None else Config()
+        self.config = cfg
+        self.clock = clock
+        self.performance = build_performance()
+        self.model = model if model is not None else ErrorModel.mild(seed=seed)
+        sim = simulate(self.performance, self.model, cfg.calibration, cfg.channels)
+        self.simulation = sim
+        self.buffer = (
+            buffer if buffer is not None else LatestSampleBuffer([cfg.channels[b] for b in BONES])
+        )
+        self._t = sim.t_s
+        self._ch = sim.channel
+        self._q = sim.q_ref_sensor
+        #: Where the activity loop starts and ends on the performance clock.
+        self.loop_start_s = float(sim.motion_start_s)
+        self.end_s = float(self.loop_start_s + self.performance.t_s[-1])
+        self.period_s = self.end_s - self.loop_start_s
+        self._loop_first = int(np.searchsorted(self._t, self.loop_start_s, side="left"))
+        self._writers: dict[int, ChannelWriter] = {
+            int(ch): self.buffer.writer(int(ch)) for ch in np.unique(self._ch)
+        }
+        self._anchor_s: float | None = None
+        self._cursor = 0
+        self._pass = 0
+        self._published = 0
+        self._position_s = 0.0
+        self._state = "ready"
+        self._thread: threading.Thread | None = None
+        self._stop = threading.Event()
+
+    # -- the schedule ---------------------------------------------------------------------------
+
+    def calibration_times(self) -> dict[str, float]:
+        """Performance seconds at which each calibration pose is held (the wizard's instants)."""
+        return {pose: t for _kind, pose, t in self.simulation.events}
+
+    def activity_at(self, position_s: float) -> str:
+        """What the performer does at performance time ``position_s``."""
+        if position_s < self.loop_start_s:
+            return "calibration"
+        local = (position_s - self.loop_start_s) % self.period_s
+        name = "walk"
+        for start, seg in self.performance.segments:
+            if local >= start:
+                name = seg
+        return name
+
+    def truth_at(self, position_s: float) -> Array:
+        """The performer's true bone rotations ``(10, 4)`` (player frame) at ``position_s``; during
+        the calibration poses, the motion's first frame (tests compare only after it)."""
+        from imumocap.eval.simulate import sample_motion
+
+        local = max(position_s - self.loop_start_s, 0.0) % self.period_s
+        perf = self.performance
+        return sample_motion(perf.t_s, perf.q_world_bone, np.array([local]))[0]
+
+    # -- driving --------------------------------------------------------------------------------
+
+    def pump(self, now_s: float | None = None) -> int:
+        """Publish every sample due by clock time ``now_s`` (default ``clock()``); returns count.
+
+        The first call starts the performance at that instant. Only one thread may pump.
+        """
+        if self._thread is not None and threading.current_thread() is not self._thread:
+            raise RuntimeError("the demo performer runs on its own thread; do not pump it too")
+        if self._state == "stopped":
+            raise RuntimeError("the demo performer was stopped")
+        now = self.clock() if now_s is None else float(now_s)
+        if self._anchor_s is None:
+            self._anchor_s = now
+            self._state = "playing"
+        position = max(now - self._anchor_s, 0.0)
+        n = 0
+        while True:
+            offset = self._pass * self.period_s  # performance time of this pass's samples
+            stop = int(np.searchsorted(self._t, position - offset, side="right"))
+            n += self._publish(self._cursor, stop, offset)
+            self._cursor = max(self._cursor, stop)
+            if self._cursor < len(self._t):
+                break
+            # End of the pass: the loop part plays again, one period later.
+            self._pass += 1
+            self._cursor = self._loop_first
+        self._position_s = position
+        return n
+
+    def _publish(self, start: int, stop: int, offset_s: float) -> int:
+        if stop <= start:
+            return 0
+        anchor = self._anchor_s if self._anchor_s is not None else 0.0
+        t_ns = np.rint((self._t[start:stop] + offset_s + anchor) * 1e9).astype(np.int64)
+        chans = self._ch[start:stop].tolist()
+        qs = self._q[start:stop].tolist()
+        writers = self._writers
+        for k, ch in enumerate(chans):
+            q = qs[k]
+            writers[ch].publish((q[0], q[1], q[2], q[3]), t_ns=int(t_ns[k]))
+        self._published += stop - start
+        return stop - start
+
+    def start(self) -> DemoSource:
+        """Publish on a thread at about 100 Hz on :attr:`clock` until :meth:`stop`."""
+        if self._thread is not None:
+            return self
+        self._stop.clear()
+        self._thread = threading.Thread(target=self._run, name="demo-performer", daemon=True)
+        self._thread.start()
+        return self
+
+    def _run(self) -> None:
+        period = 1.0 / RATE_HZ
+        while not self._stop.is_set():
+            self.pump()
+            self._stop.wait(period)
+
+    def stop(self, timeout_s: float = 3.0) -> None:
+        """Stop the thread (if any); idempotent. The buffer keeps the last samples."""
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout_s)
+            self._thread = None
+        self._state = "stopped"
+
+    def status(self) -> tuple[DemoStatus]:
+        return (
+            DemoStatus(
+                "demo",
+                self._state,
+                self._position_s,
+                self.activity_at(self._position_s),
+                self._pass,
+                self._published,
+            ),
+        )
+
+    def __enter__(self) -> DemoSource:
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+
+class DemoMotion:
+    """The demo performer as a motion source for the device simulators: ``motion(t_s) -> (n, 4)``
+    sensor readings (sensor ``i`` wears bone ``BONES[i % 10]``)."""
+
+    def __init__(self, n: int = N_BONES, seed: int = 0) -> None:
+        from imumocap.eval.simulate import ErrorModel, simulate
+
+        perf = build_performance()
+        sim = simulate(perf, ErrorModel.mild(seed=seed, dropout_fraction=0.0))
+        self.n = n
+        self.loop_start_s = sim.motion_start_s
+        self.period_s = float(perf.t_s[-1])
+        from imumocap.config import DEFAULT_CHANNELS
+
+        self._streams = []
+        for b in BONES:
+            sel = sim.channel == DEFAULT_CHANNELS[b]
+            self._streams.append((sim.t_s[sel], sim.q_ref_sensor[sel]))
+
+    def __call__(self, t_s: float) -> Array:
+        if t_s > self.loop_start_s + self.period_s:
+            t_s = self.loop_start_s + (t_s - self.loop_start_s) % self.period_s
+        out = np.empty((self.n, 4))
+        for i in range(self.n):
+            t, q = self._streams[i % N_BONES]
+            k = int(np.clip(np.searchsorted(t, t_s, side="right") - 1, 0, t.shape[0] - 1))
+            out[i] = q[k]
+        return out
+
+
+def _register() -> None:
+    try:
+        from imumocap.sensors.simulators import register_motion
+    except ImportError:  # pragma: no cover - simulators ship with the package
+        return
+    register_motion("demo", lambda n: DemoMotion(n))
+
+
+_register()

@@ -1,0 +1,156 @@
+"""The built-in demo performer: valid samples on all ten channels, calibratable poses, a loop
+that walks, crouches and points, and a real-clock thread."""
+
+from __future__ import annotations
+
+import threading
+
+import numpy as np
+import pytest
+
+from imumocap.bones import BONE_INDEX, BONES
+from imumocap.calibration.calibrate import calibrate
+from imumocap.config import Config
+from imumocap.geometry import quat
+from imumocap.sensors.buffer import QueueTap
+from imumocap.sensors.demo import DemoMotion, DemoSource
+from imumocap.sensors.source import SampleSource
+
+
+class FakeClock:
+    def __init__(self) -> None:
+        self.t = 100.0
+
+    def __call__(self) -> float:
+        return self.t
+
+
+@pytest.fixture()
+def demo():
+    return DemoSource(Config(), clock=FakeClock())
+
+
+def _readings(src: DemoSource) -> np.ndarray:
+    cfg = src.config
+    q, valid = src.buffer.snapshot().quaternions([cfg.channels[b] for b in BONES])
+    assert valid.all()
+    return q
+
+
+def test_is_a_sample_source_on_the_config_channels(demo):
+    assert isinstance(demo, SampleSource)
+    assert demo.buffer.channels == tuple(Config().channels[b] for b in BONES)
+    assert demo.status()[0].state == "ready"
+
+
+def test_samples_are_valid_on_all_ten_channels(demo):
+    tap = QueueTap(demo.buffer)
+    for k in range(501):
+        demo.pump(100.0 + k * 0.01)
+    samples = tap.drain()
+    by_channel: dict[int, list] = {}
+    for s in samples:
+        by_channel.setdefault(s.channel, []).append(s)
+    assert set(by_channel) == set(Config().channels.values())
+    for ch, ss in by_channel.items():
+        q = np.array([s.q_ref_sensor for s in ss])
+        assert np.all(np.isfinite(q))
+        np.testing.assert_allclose(np.linalg.norm(q, axis=1), 1.0, atol=1e-9)
+        t = np.array([s.t_ns for s in ss])
+        assert np.all(np.diff(t) > 0), ch
+        assert [s.seq for s in ss] == list(range(len(ss)))
+        # about 100 Hz for 5 s on the fake clock, times on the clock's base
+        assert 480 <= len(ss) <= 502
+        assert 100.0e9 <= t[0] and t[-1] <= 105.0e9 + 1
+
+
+def test_calibration_poses_follow_the_wizard_schedule_and_calibrate(demo):
+    times = demo.calibration_times()
+    assert list(times) == ["attention", "tpose", "attention_final"]
+    np.testing.assert_allclose(list(times.values()), [4.0, 8.0, 12.0], atol=0.01)
+    readings = {}
+    demo.pump(100.0)  # the performance starts at the first pump
+    for pose, t in times.items():
+        demo.pump(100.0 + t)
+        readings[pose] = _readings(demo)
+    cal = calibrate(
+        readings["attention"], readings["tpose"], readings["attention_final"], Config().calibration
+    )
+    assert all(s in ("tpose", "torso") for s in cal.heading_source)
+    # Now the performance: calibrated bones follow the truth within the mild error model.
+    errs = []
+    for position in np.arange(demo.loop_start_s + 0.5, demo.loop_start_s + 18.0, 0.25):
+        demo.pump(100.0 + position)
+        q = cal.apply(_readings(demo))
+        errs.append(np.degrees(quat.angle_between(q, demo.truth_at(position))))
+    errs = np.array(errs)
+    # Pelvis aside (it takes the torso's heading), the mild model stays within a few degrees.
+    others = [BONE_INDEX[b] for b in BONES if b != "pelvis"]
+    assert errs[:, others].mean() < 2.0
+    assert errs[:, others].max() < 8.0
+
+
+def test_the_loop_walks_crouches_points_and_repeats(demo):
+    seen = []
+    for position in np.arange(0.0, demo.end_s + demo.period_s + 1.0, 0.1):
+        act = demo.activity_at(position)
+        if not seen or seen[-1] != act:
+            seen.append(act)
+    assert seen[:4] == ["calibration", "walk", "stand", "crouch"]
+    assert "point" in seen
+    assert seen.count("crouch") >= 2  # the loop repeats
+    # Truth in the crouch: thighs forward (knees toward +Y), shins back.
+    crouch_t = next(t for t, n in demo.performance.segments if n == "crouch") + 2.0
+    q = demo.truth_at(demo.loop_start_s + crouch_t)
+    knee_dir = quat.rotate(q[BONE_INDEX["thigh_l"]], [0.0, 0.0, -1.0])
+    assert knee_dir[1] > 0.8
+    shin_dir = quat.rotate(q[BONE_INDEX["shin_l"]], [0.0, 0.0, -1.0])
+    assert shin_dir[1] < 0.0
+    # Truth while pointing: the right arm straight toward the screen.
+    point_t = next(t for t, n in demo.performance.segments if n == "point") + 2.0
+    q = demo.truth_at(demo.loop_start_s + point_t)
+    for bone in ("upper_arm_r", "forearm_r"):
+        v = quat.rotate(q[BONE_INDEX[bone]], [0.0, 0.0, -1.0])
+        assert v[1] > 0.97
+
+
+def test_loops_forever_without_gaps(demo):
+    n = demo.pump(100.0)
+    total = n
+    for k in range(1, 1 + int((demo.end_s + 2 * demo.period_s) / 0.5)):
+        total += demo.pump(100.0 + 0.5 * k)
+    st = demo.status()[0]
+    assert st.loops >= 2
+    # 100 Hz on ten channels, whatever the pass (each pass repeats its seam sample).
+    assert total == pytest.approx(st.position_s * 1000.0, rel=0.01)
+
+
+def test_thread_publishes_on_the_real_clock_and_stops():
+    src = DemoSource(Config())
+    got = threading.Event()
+    count = [0]
+
+    def listener(_sample):
+        count[0] += 1
+        if count[0] >= 100:
+            got.set()
+
+    src.buffer.add_listener(listener)
+    with src:
+        assert got.wait(10.0)
+        with pytest.raises(RuntimeError):
+            src.pump()
+    assert src.status()[0].state == "stopped"
+    src.stop()  # idempotent
+
+
+def test_demo_motion_feeds_the_device_simulators():
+    from imumocap.sensors.simulators import get_motion
+
+    motion = get_motion("demo", 12)
+    assert isinstance(motion, DemoMotion)
+    q = motion(5.0)
+    assert q.shape == (12, 4)
+    np.testing.assert_allclose(np.linalg.norm(q, axis=1), 1.0, atol=1e-9)
+    np.testing.assert_allclose(q[10], q[0])
+    assert np.all(np.isfinite(motion(1e5)))
