@@ -45,6 +45,8 @@ Progress = Callable[[str, int], None]
 #: Frame rate used when a recording's own rate cannot be estimated.
 DEFAULT_RATE_HZ = 100.0
 RESAMPLE_METHODS = ("slerp", "hold")
+#: Sample rates of common IMUs and trackers (Hz), preferred when a recording's rate is near one.
+COMMON_RATES_HZ = (10, 20, 25, 30, 50, 60, 100, 120, 125, 200, 250, 400, 500, 1000)
 
 
 class PipelineError(ImuMocapError):
@@ -198,8 +200,11 @@ def estimate_rate_hz(streams: Sequence[ChannelStream]) -> float:
     if not dt > 0.0:
         return DEFAULT_RATE_HZ
     rate = 1.0 / dt
-    # Time-stamp jitter moves the median a little: a rate within 1 % of a whole number of hertz
-    # is taken as that number.
+    # Time-stamp jitter and dropouts move the median by a percent or so: a rate within 2 % of a
+    # common sensor rate is taken as that rate, else within 1 % of a whole number of hertz.
+    for common in COMMON_RATES_HZ:
+        if abs(rate - common) < 0.02 * common:
+            return float(common)
     if abs(rate - round(rate)) < 0.01 * rate:
         rate = float(round(rate))
     return float(np.clip(rate, 1.0, 2000.0))
@@ -273,7 +278,12 @@ def solve_stream(
     params = config.calibration
     times, source = calibration_instants(rec, params, calibration_times)
     streams = split_channels(rec, bone_channels(rec, config))
-    rate = float(rate_hz) if rate_hz is not None else estimate_rate_hz(streams)
+    if rate_hz is not None:
+        rate = float(rate_hz)
+    elif isinstance(rec.header.get("sample_rate_hz"), (int, float)):
+        rate = float(rec.header["sample_rate_hz"])
+    else:
+        rate = estimate_rate_hz(streams)
     if not (np.isfinite(rate) and 1.0 <= rate <= 2000.0):
         raise PipelineError(f"frame rate must be within 1-2000 Hz, got {rate_hz!r}")
     readings = {n: resample_channels(streams, np.array([t]), method)[0] for n, t in times.items()}

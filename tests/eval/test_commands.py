@@ -1,0 +1,127 @@
+"""End to end through the command line: simulate a session, export it, score it (tmp dir)."""
+
+from __future__ import annotations
+
+import json
+
+import bvhio
+import numpy as np
+import pytest
+
+from imumocap.cli import main
+from imumocap.io.posecsv import header, read_pose_csv
+from imumocap.io.recording import Recording, write_recording
+
+
+@pytest.fixture(scope="module")
+def session(tmp_path_factory):
+    d = tmp_path_factory.mktemp("session")
+    rec = d / "walk.imurec"
+    assert main(["simulate", "walk", "--out", str(rec), "--loop", "3", "--seed", "4"]) == 0
+    return d, rec
+
+
+def test_recorded_session_replays_to_bvh_csv_and_report(session, capsys):
+    d, rec = session
+    bvh_out, csv_out = d / "walk.bvh", d / "walk_pose.csv"
+    assert main(["export", str(rec), "--bvh", str(bvh_out), "--csv", str(csv_out)]) == 0
+    out = capsys.readouterr().out
+    assert "calibration: events" in out
+    container = bvhio.readAsBvh(str(bvh_out))
+    poses = read_pose_csv(csv_out)
+    assert container.FrameCount == len(poses) > 1000
+    assert container.FrameTime == pytest.approx(0.01)
+    assert csv_out.read_text().splitlines()[0].split(",") == header()
+
+    report, plot = d / "report.json", d / "errors.png"
+    assert (
+        main(["eval", "--truth", "walk", str(rec), "--report", str(report), "--plot", str(plot)])
+        == 0
+    )
+    text = capsys.readouterr().out
+    assert "pelvis" in text and "joint position error" in text
+    data = json.loads(report.read_text())
+    assert data["truth"]["start_from"] == "side file"
+    assert data["truth"]["loop"] == 3
+    assert 0.5 < data["orientation_deg"]["all"]["mean"] < 6.0
+    assert data["error_model"]["noise_rms_deg"] == 0.5
+    assert plot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_csv_stream_without_events_uses_default_schedule(session, tmp_path, capsys):
+    out = tmp_path / "off.csv"
+    assert main(["simulate", "walk", "--out", str(out), "--loop", "2", "--errors-off"]) == 0
+    report = tmp_path / "r.json"
+    assert main(["eval", "--truth", "walk", str(out), "--report", str(report)]) == 0
+    data = json.loads(report.read_text())
+    assert data["calibration"]["source"] == "default schedule"
+    assert data["orientation_deg"]["all"]["max"] <= 0.1
+    assert data["joint_position_cm"]["mean"] <= 0.1
+    # Without the side file the default motion start is the same as the simulation's.
+    (tmp_path / "off.csv.truth.json").unlink()
+    assert main(["eval", "--truth", "walk", "--loop", "2", str(out), "--report", str(report)]) == 0
+    data = json.loads(report.read_text())
+    assert data["truth"]["start_from"] == "default"
+    assert data["orientation_deg"]["all"]["max"] <= 0.1
+
+
+def test_several_files_in_parallel(session, tmp_path, capsys):
+    _d, rec = session
+    other = tmp_path / "copy.imurec"
+    from imumocap.io.recording import read_recording
+
+    write_recording(read_recording(rec), other)
+    outdir = tmp_path / "out"
+    assert main(["export", str(rec), str(other), "--bvh", str(outdir), "--jobs", "2"]) == 0
+    assert sorted(p.name for p in outdir.iterdir()) == ["copy.bvh", "walk.bvh"]
+    assert (outdir / "copy.bvh").read_text() == (outdir / "walk.bvh").read_text()
+
+
+def test_calibration_times_option(session, tmp_path, capsys):
+    _d, rec = session
+    out = tmp_path / "o.csv"
+    assert main(["export", str(rec), "--csv", str(out), "--calibration-times", "4,8,12"]) == 0
+    assert "calibration: option" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["export", "missing.csv", "--bvh", "x.bvh"], "no such recording"),
+        (["export", "REC"], "nothing to write"),
+        (["export", "REC", "--bvh", "x.bvh", "--calibration-times", "4,8"], "expected 3 times"),
+        (["export", "REC", "--bvh", "nodir/x.bvh"], "no such directory"),
+        (["export", "REC", "--bvh", "x.bvh", "--skeleton", "none.yaml"], "no such skeleton"),
+        (["simulate", "stroll", "--out", "x.csv"], "not a shipped clip"),
+        (["simulate", "walk", "--out", "x.csv", "--noise-rms-deg", "99"], "noise_rms_deg"),
+        (["eval", "--truth", "walk", "missing.csv"], "no such recording"),
+        (["eval", "--truth", "walk", "--loop", "0", "REC"], "--loop"),
+    ],
+)
+def test_user_mistakes_are_one_line_errors(session, tmp_path, capsys, monkeypatch, argv, message):
+    _d, rec = session
+    monkeypatch.chdir(tmp_path)
+    argv = [str(rec) if a == "REC" else a for a in argv]
+    code = main(argv)
+    err = capsys.readouterr().err
+    assert code != 0
+    assert message in err
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
+
+
+def test_recording_missing_a_channel_is_a_one_line_error(session, tmp_path, capsys):
+    _d, rec = session
+    from imumocap.io.recording import read_recording
+
+    r = read_recording(rec)
+    cut = r.select(np.asarray(r.channel) != 16)
+    bad = tmp_path / "cut.imurec"
+    write_recording(
+        Recording.from_arrays(
+            cut.t_s, cut.channel, cut.q_ref_sensor, events=cut.events, header=cut.header
+        ),
+        bad,
+    )
+    assert main(["export", str(bad), "--bvh", str(tmp_path / "x.bvh")]) != 0
+    err = capsys.readouterr().err
+    assert "upper_arm_r (channel 16)" in err and len(err.strip().splitlines()) == 1
