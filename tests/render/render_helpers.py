@@ -38,7 +38,7 @@ BIG_DIFF_LEVEL = 48
 BIG_DIFF_FRACTION = 0.005
 
 #: The fixed golden-image camera: in front of the avatar and to its right, looking at the hips.
-GOLDEN_CAMERA = Camera(np.array([1.9, 3.1, 1.45]), np.array([0.0, 0.0, 0.85]), fov_deg=50.0)
+GOLDEN_CAMERA = Camera(np.array([1.35, 2.3, 1.35]), np.array([0.0, 0.0, 0.85]), fov_deg=50.0)
 GOLDEN_SIZE = (160, 120)
 
 

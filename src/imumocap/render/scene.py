@@ -28,7 +28,7 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from imumocap.bones import BONE_INDEX, BONE_JOINTS, BONES, JOINT_INDEX
+from imumocap.bones import BONE_INDEX, BONE_JOINTS, BONES, JOINT_INDEX, side
 from imumocap.errors import RenderError
 from imumocap.geometry import quat
 from imumocap.render import meshes
@@ -255,6 +255,13 @@ def avatar_bodies(q_world_bone: Array, p_world_joint: Array, dims: BodyDims) -> 
         0.02 * h, JOINT_DARK, metal=0.7)  # fmt: skip
     put("torso", "torso", (0, 0.072 * h, 0.5 * (chest_top + chest_bottom)),
         (0.022 * h, 0.006 * h, 0.022 * h), 0.006 * h, LAMP, emission=0.9)  # fmt: skip
+    # A backpack with two status lights on the back, where the third-person camera looks.
+    back_y = -0.072 * h - 0.022 * h
+    put("torso", "torso", (0, back_y, 0.62 * length), (0.62 * chest_half_x, 0.022 * h, 0.26 * length),
+        0.012 * h, JOINT_DARK, metal=0.7)  # fmt: skip
+    for sx in (-1.0, 1.0):
+        put("torso", "torso", (sx * 0.42 * chest_half_x, back_y - 0.022 * h, 0.62 * length),
+            (0.005 * h, 0.004 * h, 0.2 * length), 0.003 * h, LAMP, emission=0.9)  # fmt: skip
     # Neck collar (no head: the first-person camera sits here).
     put("torso", "torso", (0, 0, chest_top + 0.008 * h), (0.045 * h, 0.04 * h, 0.012 * h),
         0.011 * h, JOINT_DARK, metal=0.7)  # fmt: skip
@@ -270,6 +277,14 @@ def avatar_bodies(q_world_bone: Array, p_world_joint: Array, dims: BodyDims) -> 
         length = float(np.linalg.norm(tip - base))
         put(bone, bone, (0, 0, -0.5 * length), (wx * h, wy * h, 0.5 * length),
             rf * min(wx, wy) * h, colour)  # fmt: skip
+        if kind == "upper_arm":
+            # A shoulder pad over the top of the upper arm, turning with it.
+            put(bone, bone, (0.01 * h * side(bone), 0, -0.03 * h), (0.047 * h, 0.05 * h, 0.04 * h),
+                0.018 * h, GUNMETAL, metal=0.85)  # fmt: skip
+        if kind == "shin":
+            # A knee guard on the front of the shin's top.
+            put(bone, bone, (0, 0.038 * h, -0.05 * h), (0.03 * h, 0.012 * h, 0.045 * h),
+                0.01 * h, ACCENT, metal=0.7)  # fmt: skip
         if kind == "forearm":
             # The hand continues the forearm (rigid), thin across the palm.
             hl = dims.hand_length_m
