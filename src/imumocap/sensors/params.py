@@ -85,11 +85,77 @@ class PortParams:
         return (self.channel,)
 
 
+_MAC_KEY = re.compile(r"^([0-9a-f]{2}(?::[0-9a-f]{2}){5}|[0-9a-z.:\[\]-]+:\d+)/(\d{1,3})$")
+
+
+def tracker_key(device: str, sensor_id: int) -> str:
+    """The config key of one SlimeVR sensor: ``"<mac>/<sensor id>"``, MAC in lower case.
+
+    ``device`` is the tracker's MAC from its handshake (``"a4:cf:12:34:56:78"``), or
+    ``"<ip>:<port>"`` for old firmware that sends none.
+    """
+    return f"{device.strip().lower()}/{int(sensor_id)}"
+
+
+@dataclass(frozen=True)
+class SlimeVRParams:
+    """SlimeVR trackers over UDP (imumocap plays the SlimeVR server)."""
+
+    #: Also listen for trackers when ``source`` is ``ports`` (``source: slimevr`` always does).
+    enabled: bool = False
+    #: Address to listen on; ``0.0.0.0`` hears trackers on every network interface.
+    host: str = "0.0.0.0"
+    port: int = field(default=6969, metadata={"min": 0, "max": 65535})
+    #: Sensor to channel: ``"<mac>/<sensor id>"`` (e.g. ``"a4:cf:12:34:56:78/0"``) or the
+    #: index of a sensor in order of first appearance (``0``, ``1``, ...).
+    trackers: dict[str | int, int] = field(default_factory=dict)
+    #: Give sensors found in neither form of ``trackers`` the next free bone channel (in bone
+    #: order) and say which; ``false`` ignores them (counted as unknown).
+    auto_assign: bool = True
+    #: Signed axis permutation from the trackers' axes to the world's (see ``PortParams``).
+    axis_remap: str = "+x+y+z"
+    #: A tracker silent this long is shown as timed out (the SlimeVR server uses 1 s).
+    timeout_s: float = field(default=1.0, metadata={"min": 0.05, "max": 60.0, "unit": "s"})
+    #: Heartbeat (and ping) period to each tracker; trackers drop a server silent for 3 s.
+    heartbeat_s: float = field(default=0.5, metadata={"min": 0.05, "max": 2.5, "unit": "s"})
+    #: Also ping each tracker every heartbeat and report the round trip.
+    ping: bool = True
+
+    def __post_init__(self) -> None:
+        parse_axis_remap(self.axis_remap)
+        if not self.host.strip():
+            raise ValueError("slimevr.host must not be empty (0.0.0.0 listens everywhere)")
+        for key in self.trackers:
+            if isinstance(key, bool) or (isinstance(key, int) and not 0 <= key <= 255):
+                raise ValueError(f"slimevr.trackers: index {key!r} must be 0-255")
+            if isinstance(key, str) and not _MAC_KEY.match(key.strip().lower()):
+                raise ValueError(
+                    f"slimevr.trackers: key {key!r} must look like 'a4:cf:12:34:56:78/0' "
+                    "(MAC/sensor id) or be a whole-number index"
+                )
+        chans = list(self.trackers.values())
+        if len(set(chans)) != len(chans):
+            raise ValueError(f"slimevr.trackers: two sensors share a channel: {self.trackers}")
+        bad = [c for c in chans if not 0 <= c <= 255]
+        if bad:
+            raise ValueError(f"slimevr.trackers: channels must be 0-255, got {bad}")
+
+    def keyed(self) -> dict[str, int]:
+        """The ``"<mac>/<id>"`` entries of :attr:`trackers`, keys normalised to lower case."""
+        return {k.strip().lower(): v for k, v in self.trackers.items() if isinstance(k, str)}
+
+    def indexed(self) -> dict[int, int]:
+        """The index entries of :attr:`trackers`."""
+        return {k: v for k, v in self.trackers.items() if isinstance(k, int)}
+
+
 @dataclass(frozen=True)
 class SensorsParams:
-    #: ``demo``: the built-in demo performer (no hardware); ``ports``: the ports below.
-    source: Literal["demo", "ports"] = "demo"
+    #: ``demo``: the built-in demo performer (no hardware); ``ports``: the ports below (plus
+    #: SlimeVR trackers when ``slimevr.enabled``); ``slimevr``: SlimeVR trackers only.
+    source: Literal["demo", "ports", "slimevr"] = "demo"
     ports: tuple[PortParams, ...] = ()
+    slimevr: SlimeVRParams = field(default_factory=SlimeVRParams)
     #: A channel with no sample for this long is shown as stale.
     stale_after_s: float = field(default=0.25, metadata={"min": 0.01, "max": 60.0, "unit": "s"})
     #: Longest wait between two attempts to reopen a failed port (the wait doubles up to this).
@@ -102,3 +168,13 @@ class SensorsParams:
                 if ch in seen:
                     raise ValueError(f"channel {ch} is fed by two ports: {seen[ch]} and {p.url}")
                 seen[ch] = p.url
+        if self.uses_slimevr():
+            for ch in self.slimevr.trackers.values():
+                if ch in seen:
+                    raise ValueError(
+                        f"channel {ch} is fed by port {seen[ch]} and by slimevr.trackers"
+                    )
+
+    def uses_slimevr(self) -> bool:
+        """Whether the source listens for SlimeVR trackers."""
+        return self.source == "slimevr" or (self.source == "ports" and self.slimevr.enabled)

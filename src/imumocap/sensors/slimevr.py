@@ -1,0 +1,781 @@
+"""SlimeVR trackers over UDP: imumocap as the SlimeVR server, and a tracker simulator.
+
+:class:`SlimeVRSource` is a :class:`~imumocap.sensors.source.SampleSource`. One thread owns a
+UDP socket (default ``0.0.0.0:6969``); it only moves bytes: each datagram goes to the pure
+parser :func:`imumocap.sensors.protocols.slimevr.parse_datagram` and the decoded rotations are
+published through each channel's :class:`~imumocap.sensors.buffer.ChannelWriter`. The thread
+also does the server's part of the conversation:
+
+* a handshake (type 3) records the tracker (its MAC, from the packet, and its address) and is
+  answered with ``03 'Hey OVR =D 5'`` (64 bytes, zero padded);
+* every ``heartbeat_s`` (500 ms) each known tracker gets a heartbeat (type 1) and, with
+  ``ping``, a ping (type 10) whose echo gives the round trip;
+* SensorInfo (15) is acknowledged;
+* out-of-order packets (number not above the tracker's last, except 0) are dropped;
+* a tracker silent for ``timeout_s`` (1 s) is shown as timed out in :meth:`status`.
+
+The server never broadcasts: trackers broadcast their own handshakes, and the server answers the
+address each one came from. A sensor is keyed by (MAC, sensor id), written ``"<mac>/<id>"``, and
+gets its channel from ``sensors.slimevr.trackers`` (by key or by order of appearance), or else
+the next free bone channel, with a message saying which so that the user can pin it in config.
+
+:class:`TrackerSimulator` is the other side: a UDP client that does the handshake with a given
+server address (never a broadcast), announces its sensors and streams their rotations from a
+motion source; it answers heartbeats and pings like the firmware. ``imumocap slimevr sim`` runs
+one.
+"""
+
+from __future__ import annotations
+
+import math
+import select
+import socket
+import sys
+import threading
+import time
+from collections.abc import Callable, Iterable, Mapping
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from imumocap.bones import BONES
+from imumocap.errors import ConfigError, DeviceError
+from imumocap.sensors.buffer import ChannelWriter, LatestSampleBuffer
+from imumocap.sensors.params import SensorsParams, SlimeVRParams, tracker_key
+from imumocap.sensors.protocols import slimevr as proto
+from imumocap.sensors.reader import axis_remapper
+from imumocap.sensors.simulators import Motion, SyntheticMotion
+
+#: Longest wait of the socket thread for a datagram (bounds stop latency and status refresh).
+POLL_S = 0.05
+#: At most this many datagrams are read per wake-up before timers are looked at again.
+DRAIN_MAX = 256
+#: The listener's status is republished at most this often while data flows.
+STATUS_PERIOD_NS = 50_000_000
+#: Receive buffer asked of the OS (ten trackers at 200 Hz must not overflow it between polls).
+RCVBUF_BYTES = 1 << 20
+
+Log = Callable[[str], None]
+
+
+def _stderr(msg: str) -> None:
+    print(msg, file=sys.stderr, flush=True)
+
+
+class TrackerStatus(NamedTuple):
+    """One tracker sensor, as the UI shows it."""
+
+    #: ``"<mac>/<sensor id>"``, the key for ``sensors.slimevr.trackers``.
+    key: str
+    #: ``"ip:port"`` the tracker sends from.
+    address: str
+    #: Channel it feeds (-1: none, ignored).
+    channel: int
+    #: Bone of that channel ("" when unknown).
+    bone: str
+    #: ``"ok"`` or ``"timed_out"`` (silent for ``timeout_s``).
+    state: str
+    rotations: int
+    invalid: int
+    #: From SensorInfo: 0 offline, 1 OK, 2 error (-1 before any).
+    sensor_state: int = -1
+    #: From SensorInfo (3 BNO080, 4 BNO085, 5 BNO055, 6 MPU6050, ...; -1 before any).
+    sensor_type: int = -1
+    #: Half the last ping round trip, milliseconds (NaN before the first echo).
+    ping_ms: float = math.nan
+
+
+class SlimeVRStatus(NamedTuple):
+    """The UDP listener, shaped like :class:`~imumocap.sensors.reader.PortStatus` plus trackers."""
+
+    url: str
+    protocol: str
+    #: ``"listening"`` (no live tracker), ``"streaming"``, ``"error"`` or ``"stopped"``.
+    state: str
+    error: str = ""
+    #: Channel assignments made automatically, one line each, for the user to pin in config.
+    warnings: tuple[str, ...] = ()
+    reconnects: int = 0
+    failures: int = 0
+    bytes_in: int = 0
+    #: Datagrams received.
+    datagrams: int = 0
+    #: Rotations decoded and published.
+    frames: int = 0
+    #: Datagrams too short, too long or malformed.
+    garbage_bytes: int = 0
+    checksum_errors: int = 0
+    #: NaN, zero or far-from-unit quaternions dropped.
+    invalid: int = 0
+    #: Sensors with no channel, and datagrams from addresses that never did a handshake.
+    unknown_ids: int = 0
+    #: Packets dropped for an out-of-order packet number.
+    out_of_order: int = 0
+    trackers: tuple[TrackerStatus, ...] = ()
+
+
+class _Sensor:
+    def __init__(self, key: str, channel: int, writer: ChannelWriter | None, bone: str) -> None:
+        self.key = key
+        self.channel = channel
+        self.writer = writer
+        self.bone = bone
+        self.rotations = 0
+        self.invalid = 0
+        self.sensor_state = -1
+        self.sensor_type = -1
+
+
+class _Peer:
+    def __init__(self, address: tuple[str, int], device: str, now_ns: int) -> None:
+        self.address = address
+        self.device = device  # MAC, or "ip:port" for firmware without one
+        self.order = proto.PacketOrder()
+        self.last_rx_ns = now_ns
+        self.sensors: dict[int, _Sensor] = {}
+        self.ping_id = 0
+        self.ping_sent_ns = 0
+        self.ping_ms = math.nan
+
+
+def _address_text(address: tuple[str, int]) -> str:
+    return f"{address[0]}:{address[1]}"
+
+
+class SlimeVRSource:
+    """Receive SlimeVR trackers into a :class:`LatestSampleBuffer` (imumocap as the server).
+
+    Parameters
+    ----------
+    params : SlimeVRParams
+        The ``sensors.slimevr`` config section (bind address, tracker map, timeouts).
+    channels : mapping bone -> channel, or iterable of channels
+        ``Config.channels``: the buffer's channels (bone order for a mapping) and bone names for
+        messages. Ignored when ``buffer`` is given, except for the names.
+    buffer : LatestSampleBuffer, optional
+        Publish into this buffer (shared with a :class:`~imumocap.sensors.source.PortsSource`)
+        instead of a new one.
+    reserved : iterable of int
+        Channels fed by something else (ports): never assigned to a tracker.
+    log : callable, optional
+        ``log(line)`` for channel assignments and other notes (default: standard error).
+    """
+
+    def __init__(
+        self,
+        params: SlimeVRParams,
+        channels: Mapping[str, int] | Iterable[int],
+        buffer: LatestSampleBuffer | None = None,
+        reserved: Iterable[int] = (),
+        log: Log | None = None,
+    ) -> None:
+        if isinstance(channels, Mapping):
+            self._bone_of = {int(c): b for b, c in channels.items()}
+            order = [channels[b] for b in BONES if b in channels]
+            order += [c for b, c in channels.items() if b not in BONES]
+        else:
+            order = list(channels)
+            self._bone_of = {}
+        self.params = params
+        self.buffer = buffer if buffer is not None else LatestSampleBuffer(order)
+        reserved_set = {int(c) for c in reserved}
+        configured = set(params.trackers.values())
+        missing = sorted(configured - set(self.buffer.channels))
+        if missing:
+            raise ConfigError(
+                f"sensors.slimevr.trackers: channel(s) {missing} belong to no bone "
+                f"(channels: {sorted(self.buffer.channels)})"
+            )
+        clash = sorted(configured & reserved_set)
+        if clash:
+            raise ConfigError(f"sensors.slimevr.trackers: channel(s) {clash} are fed by a port")
+        self._keyed = params.keyed()
+        self._indexed = params.indexed()
+        self._free_all = tuple(
+            c for c in self.buffer.channels if c not in reserved_set and c not in configured
+        )
+        self._free = list(self._free_all)
+        self._remap = axis_remapper(params.axis_remap)
+        self._log: Log = log if log is not None else _stderr
+        self._heartbeat_ns = round(params.heartbeat_s * 1e9)
+        self._timeout_ns = round(params.timeout_s * 1e9)
+        self._sock: socket.socket | None = None
+        self._thread: threading.Thread | None = None
+        self._stop = threading.Event()
+        self._changed = threading.Condition()
+        self._status = SlimeVRStatus(self._url(params.host, params.port), "slimevr", "stopped")
+        # Owned by the socket thread once started.
+        self._peers: dict[tuple[str, int], _Peer] = {}
+        self._by_device: dict[str, _Peer] = {}
+        self._sensors: dict[str, _Sensor] = {}  # every sensor ever seen, by key
+        self._appearance = 0
+        self._counts = {"bytes_in": 0, "datagrams": 0, "frames": 0, "garbage_bytes": 0,
+                        "invalid": 0, "unknown_ids": 0, "out_of_order": 0}  # fmt: skip
+        #: Every note logged so far (assignments), oldest first; rebound, never mutated.
+        self.messages: tuple[str, ...] = ()
+
+    @staticmethod
+    def _url(host: str, port: int) -> str:
+        return f"udp://{host}:{port}"
+
+    # -- life cycle --------------------------------------------------------------------------
+
+    @property
+    def address(self) -> tuple[str, int]:
+        """The bound ``(host, port)`` (the real port when the config asked for 0)."""
+        if self._sock is None:
+            return (self.params.host, self.params.port)
+        host, port = self._sock.getsockname()[:2]
+        return (host, port)
+
+    def start(self) -> SlimeVRSource:
+        """Bind the socket (``DeviceError`` if that fails) and start the thread; returns at once."""
+        if self._thread is not None:
+            return self
+        host, port = self.params.host, self.params.port
+        try:
+            sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            try:
+                sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RCVBUF_BYTES)
+            except OSError:
+                pass
+            sock.bind((host, port))
+        except OSError as e:
+            sock.close()
+            raise DeviceError(
+                f"SlimeVR: cannot listen on UDP {host}:{port} ({e.strerror or e}); is another "
+                "SlimeVR server running? Set sensors.slimevr.port or stop it"
+            ) from e
+        sock.setblocking(False)
+        self._sock = sock
+        self._stop.clear()
+        self._set(url=self._url(*self.address), state="listening", error="")
+        self._thread = threading.Thread(target=self._run, name="slimevr server", daemon=True)
+        self._thread.start()
+        return self
+
+    def stop(self, timeout_s: float = 2.0) -> None:
+        """End the thread, close the socket, give the channels back (idempotent)."""
+        self._stop.set()
+        t = self._thread
+        if t is not None and t is not threading.current_thread():
+            t.join(timeout_s)
+        self._thread = None
+        if self._sock is not None:
+            self._sock.close()
+            self._sock = None
+        for s in self._sensors.values():
+            if s.writer is not None:
+                self.buffer.release(s.writer)
+                s.writer = None
+        self._sensors.clear()
+        self._peers.clear()
+        self._by_device.clear()
+        self._appearance = 0
+        self._free = list(self._free_all)
+        if self._status.state != "stopped":
+            self._set(state="stopped")
+
+    def __enter__(self) -> SlimeVRSource:
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+    def status(self) -> tuple[SlimeVRStatus]:
+        return (self._status,)
+
+    def wait_status(
+        self, predicate: Callable[[SlimeVRStatus], bool], timeout_s: float = 5.0
+    ) -> SlimeVRStatus | None:
+        """Wait until ``predicate(status)`` holds (tests and tools; the frame loop never waits)."""
+        with self._changed:
+            ok = self._changed.wait_for(lambda: predicate(self._status), timeout_s)
+            return self._status if ok else None
+
+    def _set(self, **changes: Any) -> None:
+        with self._changed:
+            self._status = self._status._replace(**changes)  # one reference assignment (rule 9)
+            self._changed.notify_all()
+
+    def _note(self, line: str) -> None:
+        self.messages = (*self.messages, line)
+        self._set(warnings=self.messages)
+        try:
+            self._log(line)
+        except Exception:  # a broken log must not stop the receiver
+            pass
+
+    # -- the socket thread -------------------------------------------------------------------
+
+    def _run(self) -> None:
+        sock = self._sock
+        assert sock is not None
+        next_beat = time.monotonic_ns()
+        last_status = 0
+        try:
+            while not self._stop.is_set():
+                now = time.monotonic_ns()
+                if now >= next_beat:
+                    self._beat(sock, now)
+                    next_beat += self._heartbeat_ns
+                    if next_beat <= now:  # fell behind (suspended): do not burst
+                        next_beat = now + self._heartbeat_ns
+                wait_s = min(POLL_S, max(0.0, (next_beat - now) * 1e-9))
+                readable, _, _ = select.select([sock], [], [], wait_s)
+                if readable:
+                    self._drain(sock)
+                now = time.monotonic_ns()
+                if now - last_status >= STATUS_PERIOD_NS:
+                    last_status = now
+                    self._publish_status(now)
+        except Exception as e:  # the socket closed under us, or a bug: report, never hang
+            if not self._stop.is_set():
+                self._set(state="error", error=f"{type(e).__name__}: {e}",
+                          failures=self._status.failures + 1)  # fmt: skip
+                return
+        self._publish_status(time.monotonic_ns())
+
+    def _drain(self, sock: socket.socket) -> None:
+        for _ in range(DRAIN_MAX):
+            try:
+                data, address = sock.recvfrom(proto.MAX_DATAGRAM_BYTES + 1)
+            except (BlockingIOError, InterruptedError):
+                return
+            except ConnectionResetError:
+                continue  # ICMP port unreachable from a tracker that went away
+            self.handle_datagram(data, address[:2], sock, time.monotonic_ns())
+
+    def handle_datagram(
+        self,
+        data: bytes,
+        address: tuple[str, int],
+        sock: socket.socket | None,
+        t_ns: int,
+    ) -> None:
+        """Handle one datagram from ``address`` received at ``t_ns`` (the socket thread's job;
+        public so that tests can drive it without a network, ``sock=None`` sends nothing)."""
+        c = self._counts
+        c["bytes_in"] += len(data)
+        c["datagrams"] += 1
+        dg = proto.parse_datagram(data)
+        if dg.header is None:
+            c["garbage_bytes"] += len(data)
+            return
+        peer = self._peers.get(address)
+        if dg.header.packet_type == proto.HANDSHAKE:
+            for p in dg.packets:
+                if isinstance(p, proto.Handshake):
+                    peer = self._handshake(p, address, t_ns)
+                    self._send(sock, proto.HANDSHAKE_REPLY, address)
+            if not dg.packets:
+                c["garbage_bytes"] += len(data)
+            return
+        if peer is None:
+            c["unknown_ids"] += 1  # no handshake yet: the tracker will handshake again
+            return
+        peer.last_rx_ns = t_ns
+        if not peer.order.accept(dg.header.packet_number):
+            c["out_of_order"] += 1
+            return
+        for r in dg.rejects:
+            if r.reason == proto.INVALID_QUAT:
+                c["invalid"] += 1
+                s = self._sensor(peer, r.sensor_id) if r.sensor_id >= 0 else None
+                if s is not None:
+                    s.invalid += 1
+                    if s.writer is not None:
+                        s.writer.count_invalid()
+            else:
+                c["garbage_bytes"] += len(data)
+        remap = self._remap
+        for p in dg.packets:
+            if isinstance(p, proto.Rotation):
+                s = self._sensor(peer, p.sensor_id)
+                if s.writer is None:
+                    c["unknown_ids"] += 1
+                    continue
+                q = p.q_ref_sensor if remap is None else remap(p.q_ref_sensor)
+                s.writer.publish(q, t_ns)
+                s.rotations += 1
+                c["frames"] += 1
+            elif isinstance(p, proto.SensorInfo):
+                s = self._sensor(peer, p.sensor_id)
+                s.sensor_state, s.sensor_type = p.state, p.sensor_type
+                self._send(sock, proto.sensor_info_ack(p.sensor_id, p.state), address)
+            elif isinstance(p, proto.PingPong):
+                if p.ping_id == peer.ping_id and peer.ping_sent_ns:
+                    peer.ping_ms = (t_ns - peer.ping_sent_ns) * 0.5e-6  # ping = rtt / 2
+                    peer.ping_sent_ns = 0
+
+    def _handshake(self, p: proto.Handshake, address: tuple[str, int], t_ns: int) -> _Peer:
+        device = p.mac or _address_text(address)
+        old = self._by_device.get(device)
+        if old is not None and old.address != address:
+            del self._peers[old.address]  # same tracker, new address (DHCP, reboot)
+        peer = self._peers.get(address)
+        if peer is None or peer.device != device:
+            peer = _Peer(address, device, t_ns)
+            if old is not None:
+                peer.sensors = old.sensors
+            self._peers[address] = peer
+            self._by_device[device] = peer
+        peer.order.reset()  # a handshake means the tracker (re)started counting
+        peer.last_rx_ns = t_ns
+        return peer
+
+    def _sensor(self, peer: _Peer, sensor_id: int) -> _Sensor:
+        s = peer.sensors.get(sensor_id)
+        if s is not None:
+            return s
+        key = tracker_key(peer.device, sensor_id)
+        s = self._sensors.get(key)
+        if s is None:
+            s = self._assign(key, self._appearance)
+            self._appearance += 1
+            self._sensors[key] = s
+        peer.sensors[sensor_id] = s
+        return s
+
+    def _assign(self, key: str, index: int) -> _Sensor:
+        channel = self._keyed.get(key, self._indexed.get(index, -1))
+        how = "from sensors.slimevr.trackers"
+        writer = None
+        if channel < 0 and self.params.auto_assign:
+            how = "assigned automatically"
+            while self._free:
+                candidate = self._free.pop(0)
+                try:
+                    writer = self.buffer.writer(candidate)
+                except ValueError:  # someone else feeds it
+                    continue
+                channel = candidate
+                break
+        elif channel >= 0:
+            try:
+                writer = self.buffer.writer(channel)
+            except ValueError:
+                self._note(f"SlimeVR {key}: channel {channel} already has a writer; ignored")
+                return _Sensor(key, -1, None, "")
+        bone = self._bone_of.get(channel, "")
+        if writer is None:
+            self._note(
+                f"SlimeVR sensor {key} (#{index}) has no channel and is ignored; map it in "
+                f'sensors.slimevr.trackers, e.g. "{key}": <channel>'
+            )
+            return _Sensor(key, -1, None, "")
+        named = f"{bone} (channel {channel})" if bone else f"channel {channel}"
+        line = f"SlimeVR sensor {key} (#{index}) -> {named}, {how}"
+        if how != "from sensors.slimevr.trackers":
+            line += f'; to keep it, add to sensors.slimevr.trackers: "{key}": {channel}'
+        self._note(line)
+        return _Sensor(key, channel, writer, bone)
+
+    def _beat(self, sock: socket.socket, now_ns: int) -> None:
+        beat = proto.heartbeat()
+        for address, peer in self._peers.items():
+            self._send(sock, beat, address)
+            if self.params.ping:
+                peer.ping_id = (peer.ping_id + 1) & 0x7FFFFFFF
+                peer.ping_sent_ns = now_ns
+                self._send(sock, proto.ping(peer.ping_id), address)
+
+    @staticmethod
+    def _send(sock: socket.socket | None, data: bytes, address: tuple[str, int]) -> None:
+        if sock is None:
+            return
+        try:
+            sock.sendto(data, address)
+        except OSError:  # a full buffer or an unreachable tracker: the next beat tries again
+            pass
+
+    def _publish_status(self, now_ns: int) -> None:
+        trackers = []
+        live = False
+        for peer in self._peers.values():
+            ok = now_ns - peer.last_rx_ns <= self._timeout_ns
+            live = live or ok
+            for s in peer.sensors.values():
+                trackers.append(
+                    TrackerStatus(
+                        s.key,
+                        _address_text(peer.address),
+                        s.channel,
+                        s.bone,
+                        "ok" if ok else "timed_out",
+                        s.rotations,
+                        s.invalid,
+                        s.sensor_state,
+                        s.sensor_type,
+                        peer.ping_ms,
+                    )
+                )
+        if self._stop.is_set():
+            state = "stopped"
+        else:
+            state = "streaming" if live else "listening"
+        self._set(state=state, trackers=tuple(trackers), **self._counts)
+
+
+class CombinedSource:
+    """Several sources publishing into one buffer (configured ports plus SlimeVR trackers)."""
+
+    def __init__(self, sources: Iterable[Any]) -> None:
+        self.sources = tuple(sources)
+        if not self.sources:
+            raise ValueError("CombinedSource needs at least one source")
+        self.buffer: LatestSampleBuffer = self.sources[0].buffer
+        if any(s.buffer is not self.buffer for s in self.sources):
+            raise ValueError("combined sources must share one buffer")
+
+    def start(self) -> CombinedSource:
+        started = []
+        try:
+            for s in self.sources:
+                s.start()
+                started.append(s)
+        except BaseException:
+            for s in started:
+                s.stop()
+            raise
+        return self
+
+    def stop(self) -> None:
+        for s in self.sources:
+            s.stop()
+
+    def status(self) -> tuple[Any, ...]:
+        return tuple(st for s in self.sources for st in s.status())
+
+    def __enter__(self) -> CombinedSource:
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+
+def hardware_source(
+    params: SensorsParams, channels: Mapping[str, int], log: Log | None = None
+) -> Any:
+    """The (unstarted) source of ``sensors.source: ports | slimevr``.
+
+    ``ports``: a :class:`~imumocap.sensors.source.PortsSource`, combined with a
+    :class:`SlimeVRSource` on the same buffer when ``slimevr.enabled``; ``slimevr``: trackers
+    only.
+    """
+    if params.source == "slimevr":
+        return SlimeVRSource(params.slimevr, channels, log=log)
+    if params.source != "ports":
+        raise ConfigError(f"sensors.source {params.source!r} is not a hardware source")
+    from imumocap.sensors.source import PortsSource
+
+    ports = PortsSource(params, channels)
+    if not params.slimevr.enabled:
+        return ports
+    reserved = [ch for p in params.ports for ch in p.channels()]
+    slime = SlimeVRSource(params.slimevr, channels, buffer=ports.buffer, reserved=reserved, log=log)
+    return CombinedSource([ports, slime])
+
+
+# -- the tracker simulator ----------------------------------------------------------------------
+
+#: A tracker without a server handshakes again after this long (firmware ``TIMEOUT``).
+TRACKER_TIMEOUT_S = 3.0
+
+
+class TrackerSimulator:
+    """A SlimeVR tracker on UDP: handshake, SensorInfo, then rotations of ``sensors`` sensors.
+
+    Parameters
+    ----------
+    server : (host, port)
+        Where to send the handshake (unicast; the simulator never broadcasts).
+    mac : str
+        The MAC it reports (``"aa:bb:cc:dd:ee:ff"``).
+    sensors : int
+        Sensor ids 0..sensors-1.
+    motion : callable, optional
+        ``motion(t_s) -> (sensors, 4)`` unit quaternions (w, x, y, z); default
+        :class:`~imumocap.sensors.simulators.SyntheticMotion`.
+    rate_hz : float
+        Rotations per second per sensor.
+    packets : {"rotation_data", "bundle", "legacy"}
+        RotationData datagrams, one Bundle per tick, or the legacy Rotation/Rotation2 packets
+        (at most two sensors).
+    handshake_s : float
+        Pause between handshakes until the server answers (the firmware's is 1 s).
+    bind_host : str
+        Local address of the simulator's socket.
+
+    Counters (read by tests): :attr:`sent` rotations per sensor, :attr:`acked` sensor ids whose
+    SensorInfo was acknowledged, :attr:`heartbeats`, :attr:`pings`; :attr:`connected` is set
+    when the server's handshake reply arrives.
+    """
+
+    def __init__(
+        self,
+        server: tuple[str, int],
+        mac: str = "02:00:5e:00:00:01",
+        sensors: int = 3,
+        motion: Motion | None = None,
+        rate_hz: float = 100.0,
+        packets: str = "rotation_data",
+        handshake_s: float = 1.0,
+        bind_host: str = "127.0.0.1",
+    ) -> None:
+        if packets not in ("rotation_data", "bundle", "legacy"):
+            raise ValueError(f"packets must be rotation_data, bundle or legacy, got {packets!r}")
+        if not 1 <= sensors <= (2 if packets == "legacy" else 255):
+            raise ValueError(f"sensors must be 1-{2 if packets == 'legacy' else 255}")
+        if not 0 < rate_hz <= 2000:
+            raise ValueError(f"rate must be in (0, 2000] Hz, got {rate_hz}")
+        proto.mac_bytes(mac)  # validates
+        self.server = server
+        self.mac = mac
+        self.n = sensors
+        self.motion: Motion = motion if motion is not None else SyntheticMotion(sensors)
+        self.rate_hz = rate_hz
+        self.packets = packets
+        self.handshake_s = handshake_s
+        self.bind_host = bind_host
+        self.connected = threading.Event()
+        self.sent = [0] * sensors
+        self.acked: set[int] = set()
+        self.heartbeats = 0
+        self.pings = 0
+        self.handshakes = 0
+        #: Why the simulator stopped on its own ("" while fine).
+        self.error = ""
+        self._pn = 0
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._sock: socket.socket | None = None
+
+    @property
+    def address(self) -> tuple[str, int]:
+        """The simulator's own ``(host, port)`` once started."""
+        if self._sock is None:
+            raise RuntimeError("simulator not started")
+        host, port = self._sock.getsockname()[:2]
+        return (host, port)
+
+    def _next_pn(self) -> int:
+        self._pn += 1
+        return self._pn
+
+    def start(self) -> TrackerSimulator:
+        if self._thread is not None:
+            return self
+        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        sock.bind((self.bind_host, 0))
+        sock.setblocking(False)
+        self._sock = sock
+        self._stop.clear()
+        self._thread = threading.Thread(target=self._run, name="slimevr tracker", daemon=True)
+        self._thread.start()
+        return self
+
+    def stop(self, timeout_s: float = 2.0) -> None:
+        self._stop.set()
+        t = self._thread
+        if t is not None and t is not threading.current_thread():
+            t.join(timeout_s)
+        self._thread = None
+        if self._sock is not None:
+            self._sock.close()
+            self._sock = None
+
+    def __enter__(self) -> TrackerSimulator:
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+    def _send(self, data: bytes) -> None:
+        assert self._sock is not None
+        try:
+            self._sock.sendto(data, self.server)
+        except OSError:
+            pass  # no server yet (ICMP refused): keep trying like the firmware
+
+    def rotation_datagrams(self, q_wxyz: np.ndarray) -> list[bytes]:
+        """The datagrams of one tick for ``(sensors, 4)`` orientations, numbered in order."""
+        if self.packets == "bundle":
+            inner = [proto.rotation_data(0, i, q_wxyz[i], with_header=False) for i in range(self.n)]
+            return [proto.bundle(self._next_pn(), inner)]
+        if self.packets == "legacy":
+            return [proto.legacy_rotation(self._next_pn(), q_wxyz[i], second=i == 1)
+                    for i in range(self.n)]  # fmt: skip
+        return [proto.rotation_data(self._next_pn(), i, q_wxyz[i]) for i in range(self.n)]
+
+    def _run(self) -> None:
+        try:
+            self._loop()
+        except Exception as e:  # a broken motion source: say so instead of dying silently
+            self.error = f"{type(e).__name__}: {e}"
+
+    def _loop(self) -> None:
+        sock = self._sock
+        assert sock is not None
+        t0 = time.monotonic()
+        period = 1.0 / self.rate_hz
+        next_handshake = t0
+        next_info = t0
+        next_tick = t0
+        last_server = t0
+        while not self._stop.is_set():
+            now = time.monotonic()
+            if self.connected.is_set() and now - last_server > TRACKER_TIMEOUT_S:
+                self.connected.clear()  # the server went away: search again
+                self.acked.clear()
+                next_handshake = now
+            if not self.connected.is_set():
+                if now >= next_handshake:
+                    self._send(proto.handshake(self._next_pn(), self.mac))
+                    self.handshakes += 1
+                    next_handshake = now + self.handshake_s
+                deadline = next_handshake
+            else:
+                if now >= next_info and len(self.acked) < self.n:
+                    for i in range(self.n):
+                        if i not in self.acked:
+                            self._send(proto.sensor_info(self._next_pn(), i))
+                    next_info = now + 1.0  # at most once a second until acked
+                if now >= next_tick:
+                    q = np.asarray(self.motion(now - t0), dtype=np.float64)
+                    for dg in self.rotation_datagrams(q):
+                        self._send(dg)
+                    for i in range(self.n):
+                        self.sent[i] += 1
+                    next_tick += period
+                    if next_tick <= now:
+                        next_tick = now + period
+                deadline = next_tick
+            wait = min(0.05, max(0.0, deadline - time.monotonic()))
+            readable, _, _ = select.select([sock], [], [], wait)
+            if not readable:
+                continue
+            for _ in range(64):
+                try:
+                    data, _addr = sock.recvfrom(2048)
+                except (BlockingIOError, InterruptedError):
+                    break
+                except OSError:
+                    break
+                last_server = time.monotonic()
+                self._on_server(data)
+
+    def _on_server(self, data: bytes) -> None:
+        pkt = proto.parse_server_datagram(data)
+        if pkt is None:
+            return
+        if pkt.kind == "handshake":
+            self.connected.set()
+        elif pkt.kind == "heartbeat":
+            self.heartbeats += 1
+            self._send(proto.tracker_heartbeat(self._next_pn()))
+        elif pkt.kind == "ping":
+            self.pings += 1
+            self._send(data)  # the firmware echoes the whole datagram
+        elif pkt.kind == "sensor_info":
+            self.acked.add(pkt.value)
