@@ -280,9 +280,9 @@ def test_draw_calls_stay_few_with_many_pieces(gl_target, skeleton, poses):
     r = Renderer(target, skeleton)
     pieces = [Piece((0.1 * i, 2.0, 1.0), (1.0, 0, 0, 0), 0.05) for i in range(100)]
     r.draw(poses["attention"], GOLDEN_CAMERA, GameView((0, 2, 1.5), pieces=pieces))
-    # shadow (boxes, joint spheres, target) + bodies (the same three) + floor + room + shadow
+    # shadow (boxes, target) + bodies (boxes, joint spheres, target) + floor + room + shadow
     # patch: instancing keeps it independent of the number of bodies.
-    assert r.draw_calls == 9
+    assert r.draw_calls == 8
     r.release()
 
 

@@ -618,7 +618,9 @@ class Renderer:
             self.shadow_fbo.clear(depth=1.0)
             _set(self.prog_shadow, "u_light_view_proj", to_gl(light_vp))
             ctx.disable(mgl.CULL_FACE)
-            for g in self._groups:
+            # Joint spheres sit inside the silhouettes of the bones they join, so they are
+            # left out of the shadow pass (its vertex work is single-threaded on llvmpipe).
+            for g in (self._groups[0], self._groups[2]):
                 if g["n_cast"]:
                     g["vao_shadow"].render(instances=g["n_cast"])
                     self.draw_calls += 1
