@@ -22,7 +22,7 @@ from imumocap.errors import ImuMocapError
 from imumocap.eval import pipeline
 
 
-def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "eval",
         help="score recordings against their ground-truth motion",

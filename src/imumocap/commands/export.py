@@ -50,7 +50,7 @@ def add_solve_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--quiet", action="store_true", help="no progress bars")
 
 
-def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "export",
         help="export recordings to BVH and/or pose CSV",
@@ -164,7 +164,7 @@ def run(args: argparse.Namespace) -> int:
     ]
     results = pipeline.run_jobs(export_one, jobs, args.jobs, "export")
     for res in results:
-        outs = ", ".join(res["written"])  # type: ignore[arg-type]
+        outs = ", ".join(res["written"])
         print(
             f"{res['recording']}: {res['frames']} frames at {res['rate_hz']:g} Hz "
             f"(calibration: {res['calibration']}) -> {outs}",

@@ -22,7 +22,7 @@ def _option(name: str) -> str:
     return "--" + name.replace("_", "-")
 
 
-def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "simulate",
         help="simulate a ten-sensor recording of a motion (calibration poses first)",

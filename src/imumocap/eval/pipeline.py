@@ -537,10 +537,10 @@ def load_motion(spec: str, loop_n: int = 1) -> TruthSource:
             f"motion {spec!r}: no such file and not a shipped clip "
             f"({', '.join(deepmimic.SHIPPED_CLIPS)})"
         )
-    motion = deepmimic.load_deepmimic(path)
+    clip = deepmimic.load_deepmimic(path)
     if loop_n > 1:
-        motion = deepmimic.loop(motion, loop_n)
-    return TruthSource(motion, deepmimic.skeleton_from_rig(), motion.name or p.stem)
+        clip = deepmimic.loop(clip, loop_n)
+    return TruthSource(clip, deepmimic.skeleton_from_rig(), clip.name or p.stem)
 
 
 def truth_side_file(rec_path: str | os.PathLike[str]) -> Path:

@@ -141,9 +141,16 @@ class ErrorModel:
 
 
 class MotionLike(Protocol):
-    t_s: Array
-    q_world_bone: Array
-    p_world_root: Array
+    """Anything with read-only ``t_s``, ``q_world_bone`` and ``p_world_root`` arrays."""
+
+    @property
+    def t_s(self) -> Array: ...
+
+    @property
+    def q_world_bone(self) -> Array: ...
+
+    @property
+    def p_world_root(self) -> Array: ...
 
 
 @dataclass(frozen=True)

@@ -443,7 +443,12 @@ def read_bvh_motion(path: str | os.PathLike[str]) -> tuple[BvhMotion, Skeleton]:
         foot_length_m=body["foot_length_m"],
         hand_length_m=body["hand_length_m"],
     )
-    motion = BvhMotion(np.arange(n) * dt, quat.canonical(q_world), p_world_root, p.stem)
+    motion = BvhMotion(
+        np.arange(n, dtype=np.float64) * np.float64(dt),
+        quat.canonical(q_world),
+        np.asarray(p_world_root, dtype=np.float64),
+        p.stem,
+    )
     return motion, skeleton
 
 

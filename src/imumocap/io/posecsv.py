@@ -67,20 +67,28 @@ def pose_table(seq: PoseSequence) -> np.ndarray:
 def write_pose_csv(path: str | os.PathLike[str], seq: PoseSequence) -> Path:
     """Write ``seq`` as a pose CSV (times and positions to 1e-6, quaternions to 1e-7)."""
     out = Path(path)
-    table = pose_table(seq)
     fmt = ",".join(["%.6f"] + ["%.6f"] * (3 * len(POSE_CSV_JOINTS)) + ["%.7f"] * (4 * len(BONES)))
     tmp = out.with_name(out.name + ".tmp")
     try:
         with open(tmp, "w", encoding="ascii", newline="") as fh:
             fh.write(",".join(header()) + "\n")
-            for b0 in range(0, table.shape[0], _BLOCK):
-                block = table[b0 : b0 + _BLOCK]
+            for b0 in range(0, len(seq), _BLOCK):
+                block = pose_table(_rows(seq, b0, b0 + _BLOCK))
                 fh.write("\n".join(fmt % tuple(row) for row in block))
                 fh.write("\n")
         os.replace(tmp, out)
     except OSError as e:
         raise ImuMocapError(f"cannot write pose CSV {out}: {e.strerror or e}") from e
     return out
+
+
+def _rows(seq: PoseSequence, start: int, stop: int) -> PoseSequence:
+    return PoseSequence(
+        seq.t_s[start:stop],
+        seq.q_world_bone[start:stop],
+        seq.p_world_joint[start:stop],
+        seq.planted[start:stop],
+    )
 
 
 def read_pose_csv(path: str | os.PathLike[str]) -> PoseSequence:
