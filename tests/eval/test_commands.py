@@ -125,3 +125,57 @@ def test_recording_missing_a_channel_is_a_one_line_error(session, tmp_path, caps
     assert main(["export", str(bad), "--bvh", str(tmp_path / "x.bvh")]) != 0
     err = capsys.readouterr().err
     assert "upper_arm_r (channel 16)" in err and len(err.strip().splitlines()) == 1
+
+
+def test_session_recorded_live_from_the_demo_performer_exports(tmp_path, capsys):
+    """A session recorded the way the app records it (Recorder listening on the buffer, wizard
+    sample events) replays headless; the exported right arm points at the screen while the
+    performer points."""
+    from imumocap.bones import BONE_INDEX
+    from imumocap.config import Config
+    from imumocap.geometry import quat
+    from imumocap.io.recording import Recorder
+    from imumocap.sensors.demo import DemoSource
+
+    cfg = Config()
+    demo = DemoSource(cfg, clock=lambda: 0.0, seed=3)
+    path = tmp_path / "demo.imurec"
+    rec = Recorder(
+        path, channel_to_bone={c: b for b, c in cfg.channels.items()}, start_ns=0, overwrite=True
+    )
+    demo.buffer.add_listener(rec.add_sample)
+    events = iter(sorted((t, pose) for pose, t in demo.calibration_times().items()))
+    nxt = next(events, None)
+    end = demo.loop_start_s + demo.period_s
+    for k in range(int(end * 50) + 1):
+        now = k / 50.0
+        demo.pump(now)
+        while nxt is not None and nxt[0] <= now:
+            rec.add_event("sample", t_ns=round(nxt[0] * 1e9), pose=nxt[1])
+            nxt = next(events, None)
+    rec.close()
+    bvh_out, csv_out = tmp_path / "demo.bvh", tmp_path / "demo.csv"
+    assert main(["export", str(path), "--bvh", str(bvh_out), "--csv", str(csv_out)]) == 0
+    assert "calibration: events" in capsys.readouterr().out
+    poses = read_pose_csv(csv_out)
+    point_start = next(t for t, n in demo.performance.segments if n == "point")
+    t_point = demo.loop_start_s + point_start + 2.0
+    i = int(np.searchsorted(poses.t_s, t_point))
+    for bone in ("upper_arm_r", "forearm_r"):
+        v = quat.rotate(poses.q_world_bone[i, BONE_INDEX[bone]], [0.0, 0.0, -1.0])
+        assert v[1] > 0.95, (bone, v)
+    assert bvhio.readAsBvh(str(bvh_out)).FrameCount == len(poses)
+
+
+def test_simulate_and_eval_from_an_exported_bvh(session, tmp_path, capsys):
+    """MOTION may be a BVH with our bone names: export one, simulate from it, score it."""
+    _d, rec = session
+    bvh_out = tmp_path / "truth.bvh"
+    assert main(["export", str(rec), "--bvh", str(bvh_out), "--units", "cm"]) == 0
+    sim = tmp_path / "from_bvh.csv"
+    assert main(["simulate", str(bvh_out), "--out", str(sim), "--errors-off"]) == 0
+    report = tmp_path / "r.json"
+    assert main(["eval", "--truth", str(bvh_out), str(sim), "--report", str(report)]) == 0
+    data = json.loads(report.read_text())
+    assert data["orientation_deg"]["all"]["max"] <= 0.1
+    assert data["joint_position_cm"]["mean"] <= 0.1
