@@ -179,3 +179,32 @@ def test_simulate_and_eval_from_an_exported_bvh(session, tmp_path, capsys):
     data = json.loads(report.read_text())
     assert data["orientation_deg"]["all"]["max"] <= 0.1
     assert data["joint_position_cm"]["mean"] <= 0.1
+
+
+def test_skeleton_file_sets_the_bvh_offsets(session, tmp_path):
+    _d, rec = session
+    (tmp_path / "tall.yaml").write_text("body:\n  height_m: 2.0\n  thigh_length_m: 0.5\n")
+    out = tmp_path / "tall.bvh"
+    argv = ["export", str(rec), "--bvh", str(out), "--skeleton", str(tmp_path / "tall.yaml")]
+    assert main(argv) == 0
+    text = out.read_text()
+    shin = text.split("JOINT shin_l", 1)[1].split("OFFSET", 1)[1].split("\n", 1)[0].split()
+    assert [float(v) for v in shin] == pytest.approx([0.0, -0.5, 0.0])
+    (tmp_path / "bad.yaml").write_text("height_m: 9\n")
+    argv[-1] = str(tmp_path / "bad.yaml")
+    assert main(argv) != 0
+
+
+def test_simulate_switches_single_sources(tmp_path):
+    out = tmp_path / "s.csv"
+    argv = ["simulate", "walk", "--out", str(out), "--errors-off", "--random-heading"]
+    assert main([*argv, "--mounting-max-deg", "12.5", "--seed", "9"]) == 0
+    side = json.loads((tmp_path / "s.csv.truth.json").read_text())
+    assert side["error_model"]["random_heading"] is True
+    assert side["error_model"]["mounting_max_deg"] == 12.5
+    assert side["error_model"]["noise_rms_deg"] == 0.0
+    assert side["error_model"]["seed"] == 9
+    assert main(["simulate", "walk", "--out", str(out), "--overwrite", "--no-random-heading"]) == 0
+    side = json.loads((tmp_path / "s.csv.truth.json").read_text())
+    assert side["error_model"]["random_heading"] is False
+    assert side["error_model"]["noise_rms_deg"] == 0.5
