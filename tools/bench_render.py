@@ -2,10 +2,11 @@
 
 Draws the avatar mid-stride with the laser-target game and the full HUD from the third-person
 camera, waits for the GL to finish every frame (``ctx.finish``), and prints the median and 99th
-percentile frame time with a breakdown by setting (multisampling, shadow pass). The last line is
-one JSON object. Target: median >= 120 fps at 1280x720 on Mesa llvmpipe with 2 cores.
+percentile frame time with a breakdown by setting (multisampling, shadow pass, HUD), the best
+round's median (the machine's cores are shared, so this is the idle-machine estimate), CPU time
+per frame and pipelined throughput. The last line is one JSON object. Target: median >= 120 fps at 1280x720 on Mesa llvmpipe with 2 cores.
 
-    python tools/bench_render.py [--frames 200] [--size 1280x720] [--no-window]
+    python tools/bench_render.py [--frames 100] [--rounds 5] [--size 1280x720] [--no-window]
 """
 
 from __future__ import annotations
@@ -57,6 +58,7 @@ def scene(skeleton: Skeleton) -> tuple[Pose, GameView, HudState]:
 
 
 def time_frames(target, renderer, pose, cam, game, hud, frames: int, present=None) -> dict:
+    """Raw per-frame wall times (s), CPU time per frame (ms) and pipelined time per frame (ms)."""
     for _ in range(5):  # warm-up: shader compilation, first texture uploads
         renderer.draw(pose, cam, game, hud)
     target.ctx.finish()
@@ -77,21 +79,30 @@ def time_frames(target, renderer, pose, cam, game, hud, frames: int, present=Non
         renderer.draw(pose, cam, game, hud)
         if present is not None:
             present()
-        target.ctx.flush() if hasattr(target.ctx, "flush") else None
     target.ctx.finish()
     pipelined_ms = (time.perf_counter() - t0) * 1e3 / frames
-    ms = np.asarray(times) * 1e3
+    return {"times": times, "cpu_ms": cpu_ms, "pipelined_ms": pipelined_ms,
+            "draw_calls": renderer.draw_calls, "samples": target.samples}  # fmt: skip
+
+
+def summary(runs: list[dict]) -> dict:
+    """Pool the rounds of one setting: median and p99 over all frames, best round's median
+    (the closest to an idle machine: the cores are shared with other work), mean CPU time."""
+    ms = np.concatenate([np.asarray(r["times"]) for r in runs]) * 1e3
     med = float(np.median(ms))
+    best = min(float(np.median(r["times"])) * 1e3 for r in runs)
     return {
-        # CPU time of all of the process's threads (llvmpipe rasterises on worker threads) per
-        # frame: much less sensitive than wall time to other jobs sharing the cores.
-        "cpu_ms_per_frame": round(cpu_ms, 3),
-        "pipelined_ms_per_frame": round(pipelined_ms, 3),
         "median_ms": round(med, 3),
         "p99_ms": round(float(np.percentile(ms, 99)), 3),
         "median_fps": round(1e3 / med, 1),
-        "draw_calls": renderer.draw_calls,
-        "samples": target.samples,
+        "best_round_median_ms": round(best, 3),
+        "best_round_fps": round(1e3 / best, 1),
+        # CPU time of all of the process's threads (llvmpipe rasterises on worker threads).
+        "cpu_ms_per_frame": round(float(np.mean([r["cpu_ms"] for r in runs])), 3),
+        "pipelined_ms_per_frame": round(float(np.median([r["pipelined_ms"] for r in runs])), 3),
+        "draw_calls": runs[-1]["draw_calls"],
+        "samples": runs[-1]["samples"],
+        "frames": int(ms.size),
     }
 
 
@@ -136,7 +147,8 @@ def window(size, frames, samples) -> dict | None:
                                software_samples=RenderParams().software_samples)  # fmt: skip
         r = Renderer(target, sk, RenderParams(samples=samples))
         cam = third_person(pose.p_world_joint, sk.height_m)
-        out = time_frames(target, r, pose, cam, game, hud, frames, present=target.swap_buffers)
+        out = summary([time_frames(target, r, pose, cam, game, hud, frames,
+                                   present=target.swap_buffers)])  # fmt: skip
         out["renderer"] = target.ctx.info.get("GL_RENDERER", "")
         r.release()
         target.release()
@@ -150,7 +162,8 @@ def window(size, frames, samples) -> dict | None:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--frames", type=int, default=200)
+    ap.add_argument("--frames", type=int, default=100, help="frames per setting and round")
+    ap.add_argument("--rounds", type=int, default=5)
     ap.add_argument("--size", default="1280x720")
     ap.add_argument("--no-window", action="store_true")
     args = ap.parse_args()
@@ -172,15 +185,22 @@ def main() -> None:
         "no_hud": (default_samples, defaults.shadow_map_px, False),
         "no_msaa_no_shadow": (0, 0, True),
     }
+    # Rounds interleave the settings so that load from other work on the shared cores falls on
+    # all of them alike.
+    pooled: dict[str, list[dict]] = {name: [] for name in runs}
+    for _ in range(args.rounds):
+        for name, (samples, shadow_px, hud_on) in runs.items():
+            pooled[name].append(offscreen(size, args.frames, samples, shadow_px, hud_on))
     result["offscreen"] = {}
-    for name, (samples, shadow_px, hud_on) in runs.items():
-        r = offscreen(size, args.frames, samples, shadow_px, hud_on)
+    for name in runs:
+        r = summary(pooled[name])
         result["offscreen"][name] = r
         print(f"offscreen {name:18s} median {r['median_ms']:7.2f} ms ({r['median_fps']:6.1f} fps)"
-              f"  p99 {r['p99_ms']:7.2f} ms  cpu {r['cpu_ms_per_frame']:7.2f} ms"
-              f"  pipelined {r['pipelined_ms_per_frame']:7.2f} ms  samples {r['samples']}  draw calls {r['draw_calls']}")  # fmt: skip
+              f"  p99 {r['p99_ms']:7.2f} ms  best round {r['best_round_median_ms']:6.2f} ms"
+              f"  cpu {r['cpu_ms_per_frame']:6.2f} ms  pipelined {r['pipelined_ms_per_frame']:6.2f} ms"
+              f"  samples {r['samples']}  draw calls {r['draw_calls']}")  # fmt: skip
     if not args.no_window:
-        w = window(size, args.frames, defaults.samples)
+        w = window(size, args.frames * args.rounds, defaults.samples)
         result["window"] = w
         if w is None:
             print("window: skipped (no DISPLAY and no Xvfb)")
