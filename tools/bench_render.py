@@ -14,11 +14,11 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import select
 import shutil
 import socket
 import subprocess
 import time
-from pathlib import Path
 
 import numpy as np
 
@@ -118,11 +118,25 @@ def offscreen(size, frames, samples, shadow_px, hud_on=True) -> dict:
     return out
 
 
-def _free_display() -> int:
-    for n in range(90, 200):
-        if not Path(f"/tmp/.X11-unix/X{n}").exists() and not Path(f"/tmp/.X{n}-lock").exists():
-            return n
-    raise RuntimeError("no free X display number")
+def start_xvfb(size) -> tuple[subprocess.Popen, int]:
+    """A private Xvfb on a display number it picks itself (-displayfd), ready for clients."""
+    read_fd, write_fd = os.pipe()
+    proc = subprocess.Popen(
+        ["Xvfb", "-displayfd", str(write_fd), "-screen", "0", f"{size[0]}x{size[1]}x24",
+         "-nolisten", "tcp"],
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, pass_fds=(write_fd,),
+    )  # fmt: skip
+    os.close(write_fd)
+    try:
+        ready, _, _ = select.select([read_fd], [], [], 10.0)
+        text = os.read(read_fd, 64).decode().strip() if ready else ""
+    finally:
+        os.close(read_fd)
+    if not text.isdigit():
+        proc.kill()
+        proc.wait()
+        raise RuntimeError("Xvfb did not start")
+    return proc, int(text)
 
 
 def window(size, frames, samples) -> dict | None:
@@ -130,15 +144,7 @@ def window(size, frames, samples) -> dict | None:
     if not os.environ.get("DISPLAY"):
         if shutil.which("Xvfb") is None:
             return None
-        n = _free_display()
-        proc = subprocess.Popen(
-            ["Xvfb", f":{n}", "-screen", "0", f"{size[0]}x{size[1]}x24", "-nolisten", "tcp"],
-            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-        )  # fmt: skip
-        sock = Path(f"/tmp/.X11-unix/X{n}")
-        deadline = time.monotonic() + 10.0
-        while not sock.exists() and time.monotonic() < deadline:
-            time.sleep(0.05)
+        proc, n = start_xvfb(size)
         os.environ["DISPLAY"] = f":{n}"
     try:
         sk = Skeleton.from_body(BodyParams())

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+import select
 import shutil
 import subprocess
 import sys
@@ -70,34 +72,37 @@ def gl_target() -> Iterator[Callable[..., object]]:
 
 @pytest.fixture
 def xvfb_display(monkeypatch: pytest.MonkeyPatch) -> Iterator[str]:
-    """Start a private Xvfb on a free display number and point DISPLAY at it; skip without
-    Xvfb. The server is stopped at teardown."""
+    """Start a private Xvfb on a free display number, wait for its socket and point DISPLAY
+    at it; skip without Xvfb. The server is stopped at teardown."""
     exe = shutil.which("Xvfb")
     if exe is None:
         pytest.skip("Xvfb is not installed (Debian package xvfb)")
-    number = next(
-        (
-            n
-            for n in range(90, 200)
-            if not Path(f"/tmp/.X11-unix/X{n}").exists() and not Path(f"/tmp/.X{n}-lock").exists()
-        ),
-        None,
-    )
-    if number is None:
-        pytest.skip("no free X display number")
+    # -displayfd: Xvfb picks a free display number itself and writes it to the pipe once it
+    # accepts connections, so parallel test runs cannot race for the same number.
+    read_fd, write_fd = os.pipe()
     proc = subprocess.Popen(
-        [exe, f":{number}", "-screen", "0", "640x480x24", "-nolisten", "tcp"],
+        [exe, "-displayfd", str(write_fd), "-screen", "0", "640x480x24", "-nolisten", "tcp"],
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
+        pass_fds=(write_fd,),
     )
+    os.close(write_fd)
+    number = None
+    try:
+        ready, _, _ = select.select([read_fd], [], [], 10.0)
+        if ready:
+            text = os.read(read_fd, 64).decode().strip()
+            number = int(text) if text.isdigit() else None
+    finally:
+        os.close(read_fd)
     sock = Path(f"/tmp/.X11-unix/X{number}")
-    deadline = time.monotonic() + 10.0
-    while not sock.exists() and proc.poll() is None and time.monotonic() < deadline:
+    deadline = time.monotonic() + 5.0
+    while number is not None and not sock.exists() and time.monotonic() < deadline:
         time.sleep(0.02)
-    if not sock.exists():
+    if number is None or proc.poll() is not None or not sock.exists():
         proc.kill()
         proc.wait()
-        pytest.skip(f"Xvfb :{number} did not start")
+        pytest.skip("Xvfb did not start")
     monkeypatch.setenv("DISPLAY", f":{number}")
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
     try:
