@@ -1,0 +1,145 @@
+"""``imumocap vmc``: stream a recording, or the demo performer, to a VMC receiver, headless.
+
+The recording (or a simulated suit performing ``--motion``, for ``--source demo``) is calibrated
+and solved like ``export`` does, then every frame is sent at its own time as one VMC/OSC bundle
+(``/VMC/Ext/Root/Pos``, bone-local ``/VMC/Ext/Bone/Pos`` in Unity axes, ``/VMC/Ext/OK``,
+``/VMC/Ext/T``) to ``--host:--port`` (default 127.0.0.1:39539, the VMC marionette port). Stop
+with Ctrl-C; ``--loop`` repeats, ``--seconds`` stops after a while, ``--speed`` plays faster or
+slower (0: as fast as possible, for measuring).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import threading
+import time
+from typing import Any
+
+from imumocap import config as config_mod
+from imumocap.errors import ImuMocapError
+from imumocap.io import vmc
+
+
+def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg,unused-ignore]
+    p = sub.add_parser(
+        "vmc",
+        help="stream a recording or the demo performer to a VMC (OSC) avatar receiver",
+        description=__doc__.split("\n\n", 1)[1] if __doc__ else None,
+    )
+    p.add_argument("recording", nargs="?", metavar="REC", help="recording (.imurec or CSV)")
+    p.add_argument("--source", choices=("demo",), help="the demo performer instead of REC")
+    p.add_argument(
+        "--motion", default="walk", help="demo: shipped clip, DeepMimic or BVH file (default walk)"
+    )
+    p.add_argument(
+        "--repeat",
+        type=int,
+        metavar="N",
+        help="demo: repeat a cyclic clip N times after the calibration poses (default 8)",
+    )
+    p.add_argument("--host", default="127.0.0.1", help="VMC receiver host (default 127.0.0.1)")
+    p.add_argument("--port", type=int, default=vmc.PORT, help=f"receiver port (default {vmc.PORT})")
+    p.add_argument(
+        "--fps", type=float, default=60.0, metavar="HZ", help="frames sent per second (default 60)"
+    )
+    p.add_argument("--speed", type=float, default=1.0, help="playback speed (0: unpaced)")
+    p.add_argument("--loop", action="store_true", help="start again at the end, until Ctrl-C")
+    p.add_argument("--seconds", type=float, metavar="S", help="stop after S seconds of playback")
+    p.add_argument(
+        "--calibration-times",
+        metavar="A,T,A2",
+        help="REC: seconds at which the calibration poses were held (default: its events)",
+    )
+    p.add_argument("--config", metavar="FILE", help="configuration file")
+    p.set_defaults(func=run)
+
+
+def solve(args: argparse.Namespace, cfg: config_mod.Config) -> Any:
+    """The solved poses to stream (``pipeline.Solved``)."""
+    from imumocap.eval import pipeline
+
+    if (args.recording is None) == (args.source is None):
+        raise ImuMocapError("vmc: give a recording REC or --source demo (one of them)")
+    if not 1.0 <= args.fps <= 1000.0:
+        raise ImuMocapError(f"--fps must be within 1-1000, got {args.fps}")
+    skeleton = pipeline.load_skeleton(None, cfg)
+    times = None
+    if args.recording is not None:
+        rec = pipeline.load_stream(args.recording)
+        if args.calibration_times:
+            times = pipeline.parse_times(args.calibration_times)
+    else:
+        from imumocap.eval.simulate import ErrorModel, simulate
+        from imumocap.motion.deepmimic import SHIPPED_CLIPS
+
+        repeat = (
+            args.repeat if args.repeat is not None else 8 if args.motion in SHIPPED_CLIPS else 1
+        )
+        truth = pipeline.load_motion(args.motion, repeat)
+        sim = simulate(truth.motion, ErrorModel.mild(), cfg.calibration, cfg.channels)
+        rec = sim.to_recording(cfg.channels)
+    return pipeline.solve_stream(rec, cfg, skeleton, times, args.fps)
+
+
+def stream(
+    solved: Any,
+    sender: vmc.VMCSender,
+    speed: float = 1.0,
+    loop: bool = False,
+    seconds: float | None = None,
+    stop: threading.Event | None = None,
+) -> tuple[int, float]:
+    """Send every frame at its time (scaled by ``speed``; 0 unpaced). Returns (frames, wall s)."""
+    poses = solved.poses
+    n = len(poses)
+    if n == 0:
+        raise ImuMocapError("vmc: the recording solved to no frames")
+    t_rel = poses.t_s - poses.t_s[0]
+    period = float(t_rel[-1]) + 1.0 / solved.rate_hz  # one loop, including the last frame
+    stop = stop or threading.Event()
+    limit = math.inf if seconds is None else float(seconds)
+    start = time.monotonic()
+    sent = 0
+    lap = 0
+    while not stop.is_set():
+        for i in range(n):
+            t_play = lap * period + float(t_rel[i])
+            if t_play > limit:
+                return sent, time.monotonic() - start
+            if speed > 0:
+                wait = start + t_play / speed - time.monotonic()
+                if wait > 0 and stop.wait(wait):
+                    return sent, time.monotonic() - start
+            sender.send(poses.frame(i), t_play)
+            sent += 1
+        if not loop:
+            break
+        lap += 1
+    return sent, time.monotonic() - start
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.speed < 0 or not math.isfinite(args.speed):
+        raise ImuMocapError(f"--speed must be 0 or more, got {args.speed}")
+    if args.seconds is not None and not args.seconds > 0:
+        raise ImuMocapError(f"--seconds must be positive, got {args.seconds}")
+    cfg = config_mod.load(args.config)
+    solved = solve(args, cfg)
+    what = args.recording or f"demo performer ({args.motion})"
+    with vmc.VMCSender(solved.skeleton, args.host, args.port) as sender:
+        print(
+            f"streaming {what}: {len(solved.poses)} frames at {solved.rate_hz:g} Hz to "
+            f"{args.host}:{args.port} (Ctrl-C stops)",
+            flush=True,
+        )
+        try:
+            frames, wall_s = stream(solved, sender, args.speed, args.loop, args.seconds)
+        except KeyboardInterrupt:
+            frames, wall_s = sender.frames, math.nan
+        rate = frames / wall_s if wall_s and wall_s > 0 else math.nan
+        per = sender.bytes_out / sender.frames if sender.frames else 0
+        note = f", {sender.errors} send errors ({sender.last_error})" if sender.errors else ""
+        print(f"sent {sender.frames} frames in {wall_s:.2f} s ({rate:.0f} frames/s, "
+              f"{per:.0f} bytes each){note}")  # fmt: skip
+    return 0
