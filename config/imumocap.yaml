@@ -69,7 +69,7 @@ solver:
   pullback_fraction: 0.5    # paper: half-way back to the floor each frame
 
 sensors:
-  source: demo              # demo (built-in performer, no hardware) | ports
+  source: demo              # demo (built-in performer, no hardware) | ports | slimevr
   stale_after_s: 0.25       # a channel silent this long is shown as stale
   reconnect_max_s: 2.0      # a failed port is retried with doubling waits up to this
   ports: []
@@ -87,6 +87,20 @@ sensors:
   #     protocol: line        # $Q lines, i2cdevlib "quat" lines or plain CSV
   #     csv_order: xyzw       # SparkFun BNO080 prints x,y,z,w,accuracy
   #     channel: 13
+  # SlimeVR trackers over Wi-Fi: imumocap plays the SlimeVR server (quit the SlimeVR app first).
+  # See who is who with: imumocap slimevr listen; try without trackers: imumocap slimevr sim.
+  slimevr:
+    enabled: false          # with source: ports, also take SlimeVR trackers (source: slimevr
+                            # takes only them)
+    host: 0.0.0.0           # listen address (0.0.0.0: every network interface)
+    port: 6969              # UDP port trackers talk to
+    trackers: {}            # "<mac>/<sensor id>" (or 0, 1, ... in order of appearance) -> channel,
+                            # e.g. {"a4:cf:12:34:56:78/0": 13, "a4:cf:12:34:56:79/0": 14}
+    auto_assign: true       # sensors not listed take the next free bone channel (logged)
+    axis_remap: "+x+y+z"    # tracker axes to world axes
+    timeout_s: 1.0          # a tracker silent this long is shown as timed out
+    heartbeat_s: 0.5        # heartbeat (and ping) to each tracker this often
+    ping: true              # measure each tracker's round trip
 
 game:
   straight_dot: 0.95        # paper IV.G: forearm . upper arm above this = straight arm
