@@ -109,7 +109,7 @@ def summary(runs: list[dict]) -> dict:
 def offscreen(size, frames, samples, shadow_px, hud_on=True) -> dict:
     sk = Skeleton.from_body(BodyParams())
     pose, game, hud = scene(sk)
-    target = create_offscreen(*size, samples=samples)
+    target = create_offscreen(*size, samples=samples, software_samples=None)
     r = Renderer(target, sk, RenderParams(samples=samples, shadow_map_px=shadow_px))
     cam = third_person(pose.p_world_joint, sk.height_m)
     out = time_frames(target, r, pose, cam, game, hud if hud_on else None, frames)

@@ -53,7 +53,7 @@ def gl_target() -> Iterator[Callable[..., object]]:
 
     def make(width: int = GOLDEN_SIZE[0], height: int = GOLDEN_SIZE[1], samples: int = 4):
         try:
-            target = create_offscreen(width, height, samples)
+            target = create_offscreen(width, height, samples, software_samples=None)
         except RenderError as e:
             pytest.skip(f"no OpenGL context: {e}")
         assert target.gl_error() == "GL_NO_ERROR"

@@ -52,6 +52,16 @@ def test_software_samples_replace_samples_on_llvmpipe():
         assert t.samples == (0 if t.software else min(4, t.ctx.max_samples))
     finally:
         t.release()
+    t = create_offscreen(32, 32, samples=4)  # the default keeps multisampling off on llvmpipe
+    try:
+        assert t.samples == (0 if t.software else min(4, t.ctx.max_samples))
+    finally:
+        t.release()
+    t = create_offscreen(32, 32, samples=4, software_samples=None)  # None: exactly as asked
+    try:
+        assert t.samples == min(4, t.ctx.max_samples)
+    finally:
+        t.release()
 
 
 def test_no_display_is_one_line_naming_the_headless_alternative(monkeypatch):
@@ -85,7 +95,9 @@ def test_image_comparison_fails_and_writes_pngs(tmp_path, monkeypatch):
 def test_real_window_under_xvfb_matches_offscreen(xvfb_display, gl_target, skeleton, poses):
     size = (160, 120)
     try:
-        win = create_window(*size, title="imumocap test", vsync=False, samples=4)
+        win = create_window(
+            *size, title="imumocap test", vsync=False, samples=4, software_samples=None
+        )
     except RenderError as e:
         pytest.skip(f"no GL window on Xvfb: {e}")
     try:

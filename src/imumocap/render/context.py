@@ -188,13 +188,15 @@ class OffscreenTarget(RenderTarget):
 
 
 def create_offscreen(
-    width: int, height: int, samples: int = 4, software_samples: int | None = None
+    width: int, height: int, samples: int = 4, software_samples: int | None = 0
 ) -> OffscreenTarget:
     """An off-screen render target of ``width`` x ``height`` pixels on EGL.
 
     ``samples`` is the multisample count wanted (capped to what the context offers; 0 or 1 =
-    none); ``software_samples``, when given, replaces it on a CPU rasteriser (pass
-    ``RenderParams.software_samples``). :attr:`RenderTarget.samples` tells what is in use.
+    none). On a CPU rasteriser (llvmpipe) ``software_samples`` replaces it (pass
+    ``RenderParams.software_samples``; the default 0 turns multisampling off there, where it
+    triples the frame time; None keeps ``samples``). :attr:`RenderTarget.samples` tells what is
+    in use.
 
     Raises
     ------
@@ -373,7 +375,7 @@ def create_window(
     title: str = "imumocap",
     vsync: bool = True,
     samples: int = 4,
-    software_samples: int | None = None,
+    software_samples: int | None = 0,
 ) -> WindowTarget:
     """Open a resizable glfw window with an OpenGL 3.3 core context (main thread only).
 
