@@ -130,6 +130,23 @@ for _bone, _a in REST_FROM_TPOSE.items():
 _REST.setflags(write=False)
 
 
+#: Our bone (row of ``q_world_bone``) whose rotation each sent Unity bone takes.
+_SOURCE_ROW = np.array(
+    [BONE_INDEX[{"Hips": "pelvis"}.get(n, LIMB_SOURCE.get(n, "torso"))] for n in UNITY_BONES]
+)
+#: Row of each bone's Unity parent in UNITY_BONES, shifted by one (0: the root, identity).
+_PARENT_ROW = np.array(
+    [0 if UNITY_PARENT[n] is None else 1 + UNITY_BONES.index(UNITY_PARENT[n]) for n in UNITY_BONES]
+)
+
+
+def _globals(q_world_bone: ArrayLike) -> Array:
+    q = np.asarray(q_world_bone, dtype=np.float64)
+    # Our torso is one rigid segment: Spine turns with it and Chest (and the shoulders) follow
+    # at identity, so every sent joint lands where our solver put it.
+    return quat.multiply(q, _REST)[..., _SOURCE_ROW, :]
+
+
 def tpose_globals(q_world_bone: ArrayLike) -> dict[str, Array]:
     """Each sent Unity bone's rotation from the avatar's rest (T-pose), OUR world axes.
 
@@ -142,17 +159,17 @@ def tpose_globals(q_world_bone: ArrayLike) -> dict[str, Array]:
     -------
     dict Unity bone -> ndarray (..., 4): ``G = q_world_bone A`` (``A`` the rest correction).
     """
-    q = np.asarray(q_world_bone, dtype=np.float64)
-    g = quat.multiply(q, _REST)
-    pelvis = g[..., BONE_INDEX["pelvis"], :]
-    torso = g[..., BONE_INDEX["torso"], :]
-    # Our torso is one rigid segment: Spine turns with it and Chest (and the shoulders) follow
-    # at identity, so every sent joint lands where our solver put it.
-    out = {"Hips": pelvis, "Spine": torso, "Chest": torso, "LeftShoulder": torso,
-           "RightShoulder": torso}  # fmt: skip
-    for name, bone in LIMB_SOURCE.items():
-        out[name] = g[..., BONE_INDEX[bone], :]
-    return out
+    g = _globals(q_world_bone)
+    return {name: g[..., i, :] for i, name in enumerate(UNITY_BONES)}
+
+
+def local_rotation_array(q_world_bone: ArrayLike) -> Array:
+    """:func:`local_rotations` as one array (..., 13, 4) in :data:`UNITY_BONES` order."""
+    g = _globals(q_world_bone)
+    root = np.broadcast_to(_I, (*g.shape[:-2], 1, 4))
+    parents = np.concatenate((root, g), axis=-2)[..., _PARENT_ROW, :]
+    local = quat.multiply(quat.conjugate(parents), g)  # G_parent^-1 G
+    return quat.canonical(unity_from_world_quat(local))  # Eq. 1
 
 
 def local_rotations(q_world_bone: ArrayLike) -> dict[str, Array]:
@@ -167,13 +184,8 @@ def local_rotations(q_world_bone: ArrayLike) -> dict[str, Array]:
     dict Unity bone -> ndarray (..., 4), unit quaternion (w, x, y, z) in Unity's left-handed
     Y-up axes, relative to the avatar's rest (T-pose), as ``transform.localRotation`` wants.
     """
-    g = tpose_globals(q_world_bone)
-    out = {}
-    for name in UNITY_BONES:
-        parent = UNITY_PARENT[name]
-        local = g[name] if parent is None else quat.multiply(quat.conjugate(g[parent]), g[name])
-        out[name] = quat.canonical(unity_from_world_quat(local))  # Eq. 1
-    return out
+    local = local_rotation_array(q_world_bone)
+    return {name: local[..., i, :] for i, name in enumerate(UNITY_BONES)}
 
 
 def rest_offsets(skeleton: Skeleton) -> dict[str, Array]:
@@ -203,15 +215,6 @@ def rest_offsets(skeleton: Skeleton) -> dict[str, Array]:
     return {name: unity_from_world_point(world[name]) for name in UNITY_BONES}
 
 
-def _f(values: Any) -> list[float]:
-    # + 0.0 turns -0.0 into 0.0 (same value, tidier wire bytes)
-    return [float(v) + 0.0 for v in np.asarray(values, dtype=np.float64).ravel()]
-
-
-def _xyzw(q: Array) -> list[float]:
-    return _f((q[1], q[2], q[3], q[0]))
-
-
 def message(address: str, args: Sequence[Any]) -> OscMessage:
     """One OSC message; Python ``float`` goes out as ``f``, ``int`` as ``i``, ``str`` as ``s``."""
     b = osc_message_builder.OscMessageBuilder(address=address)
@@ -234,14 +237,20 @@ def frame_messages(
     offsets : dict
         :func:`rest_offsets` of the skeleton that solved ``pose``.
     """
-    locals_ = local_rotations(pose.q_world_bone)
+    local = local_rotation_array(pose.q_world_bone)
     hips = unity_from_world_point(pose.p_world_joint[JOINT_INDEX["pelvis"]])
+    # (13, 7) rows of px py pz qx qy qz qw, as Python floats (-0.0 tidied to 0.0)
+    rows = np.empty((len(UNITY_BONES), 7))
+    for i, name in enumerate(UNITY_BONES):
+        rows[i, :3] = hips if name == "Hips" else offsets[name]
+    rows[:, 3:6] = local[:, 1:]
+    rows[:, 6] = local[:, 0]
+    values = (rows + 0.0).tolist()
     msgs: list[tuple[str, list[Any]]] = [
         (ADDR_ROOT, ["root", 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]),
     ]
-    for name in UNITY_BONES:
-        p = hips if name == "Hips" else offsets[name]
-        msgs.append((ADDR_BONE, [name, *_f(p), *_xyzw(locals_[name])]))
+    for name, row in zip(UNITY_BONES, values, strict=True):
+        msgs.append((ADDR_BONE, [name, *row]))
     msgs.append((ADDR_OK, [1]))
     msgs.append((ADDR_TIME, [float(t_s)]))
     return msgs
