@@ -1,8 +1,27 @@
-"""Parameters of the foot-anchored solver (the ``solver`` section)."""
+"""Parameters of the foot-anchored solver (the ``solver`` section).
+
+The optional rolling-foot contact (``contact: rocker``) gives each foot a rigid circular
+roll-over shape fixed to the shin. Its default radius, 0.3 of leg length, is the size of the
+human ankle-foot roll-over shape measured in walking: Hansen, Childress & Knox, "Roll-over
+shapes of human locomotor systems: effects of walking speed", Clinical Biomechanics 19 (2004)
+407-414 (arc radius about 0.3 leg length, nearly independent of speed); Adamczyk, Collins &
+Kuo, "The advantages of a rolling foot in human walking", J. Exp. Biol. 209 (2006) 3953-3963,
+found the metabolic cost of walking lowest near the same radius.
+"""
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Literal
+
+from imumocap.errors import ConfigError
+
+#: Contact models of :class:`SolverParams.contact`.
+CONTACTS = ("ankle", "rocker")
+
+
+class SolverParamsError(ConfigError, ValueError):
+    """A solver parameter is invalid (unknown contact model, non-positive radius)."""
 
 
 @dataclass(frozen=True)
@@ -12,3 +31,27 @@ class SolverParams:
     planted_epsilon_m: float = field(default=0.0005, metadata={"min": 0.0, "max": 0.1, "unit": "m"})
     #: Fraction of the planted foot's height error removed each frame (paper: half-way back).
     pullback_fraction: float = field(default=0.5, metadata={"min": 0.0, "max": 1.0})
+    #: What touches the floor: ``ankle`` (the paper: the planted ankle is held still) or
+    #: ``rocker`` (a rigid spherical roll-over shape on the shin rolls on the floor).
+    contact: Literal["ankle", "rocker"] = "ankle"
+    #: Rocker radius as a fraction of leg length (hip centre height in the rest pose); roll-over
+    #: shapes measured in walking are about 0.3 (Hansen, Childress & Knox 2004).
+    rocker_radius_leg_fraction: float = field(
+        default=0.3, metadata={"min": 0.05, "max": 2.0, "unit": "leg length"}
+    )
+    #: How far ahead of the ankle (+Y in the rest pose) the rocker's lowest point touches the
+    #: floor when standing at attention.
+    rocker_forward_offset_m: float = field(
+        default=0.0, metadata={"min": -0.1, "max": 0.2, "unit": "m"}
+    )
+
+    def __post_init__(self) -> None:
+        if self.contact not in CONTACTS:
+            raise SolverParamsError(
+                f"solver.contact must be one of {', '.join(CONTACTS)}, got {self.contact!r}"
+            )
+        if not self.rocker_radius_leg_fraction > 0.0:  # also rejects NaN
+            raise SolverParamsError(
+                "solver.rocker_radius_leg_fraction must be positive, got "
+                f"{self.rocker_radius_leg_fraction!r}"
+            )

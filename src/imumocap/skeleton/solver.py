@@ -7,6 +7,12 @@ planted leg to the pelvis, then Eq. 9 down the rest), and the plant moves to the
 when that one is lower by ``planted_epsilon_m`` (hysteresis, IV.F.2). Each frame the planted foot,
 and with it the body, moves ``pullback_fraction`` of the way back to its floor height.
 
+With ``contact="rocker"`` (not in the paper) each foot is a rigid sphere fixed to the shin, centre
+``c = ankle + q_shin o_rest``; the planted foot is the one whose sphere reaches lower, and it rolls
+on the floor without slipping: between frames its centre moves by ``delta_phi x (R z_up)``, with
+``delta_phi`` the shin's rotation vector from the previous frame to this one, at height ``R`` above
+the floor (with the same pull-back), and the body hangs from the centre.
+
 Two implementations of the same recurrence: :class:`FootAnchoredSolver` (live, one frame at a
 time) and :func:`solve_batch` (a whole recording, vectorised over time). Tests hold them equal.
 
@@ -16,6 +22,7 @@ pose, unit ``(w, x, y, z)``.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -30,6 +37,9 @@ from imumocap.skeleton.pose import PLANTED_LEFT, PLANTED_RIGHT, Pose, PoseSequen
 
 Array = NDArray[np.float64]
 
+SHIN_L = BONE_INDEX["shin_l"]
+SHIN_R = BONE_INDEX["shin_r"]
+assert SHIN_R == SHIN_L + 1  # both shins in one slice of the bone array
 ANKLE_L = JOINT_INDEX["ankle_l"]
 ANKLE_R = JOINT_INDEX["ankle_r"]
 _ANKLES = (ANKLE_L, ANKLE_R)  # indexed by PLANTED_LEFT (0) / PLANTED_RIGHT (1)
@@ -175,6 +185,45 @@ def _relative_joints(skeleton: Skeleton, qn: Array) -> Array:
     return rel
 
 
+def rocker_geometry(skeleton: Skeleton, params: SolverParams) -> tuple[float, Array]:
+    """Radius ``R`` (m) and rest-frame offset ``o_rest`` (3,) from the ankle to the rocker's
+    centre: ``o_rest = (0, forward_offset, R - ankle_height)``, so that in the rest pose the
+    sphere's lowest point touches the floor ``forward_offset`` ahead of the ankle."""
+    radius = float(params.rocker_radius_leg_fraction) * skeleton.leg_height_m
+    offset = np.array(
+        [0.0, float(params.rocker_forward_offset_m), radius - skeleton.ankle_height_m]
+    )
+    return radius, offset
+
+
+def _rocker_matrix(skeleton: Skeleton, offset: Array) -> Array:
+    """``G`` of :func:`kinematic_matrix` with six more columns: the two rocker centres relative
+    to the root, ``ankle + q_shin o_rest``."""
+    g = kinematic_matrix(skeleton).reshape(N_BONES, 4, 4, _N_OUT)
+    extra = np.zeros((N_BONES, 4, 4, 2, 3))
+    for side, ankle in enumerate(_ANKLES):
+        extra[:, :, :, side, :] = g[:, :, :, 3 * ankle : 3 * ankle + 3]
+        extra[SHIN_L + side, :, :, side, :] += _BASIS @ offset
+    return np.concatenate((g, extra.reshape(N_BONES, 4, 4, 6)), axis=-1).reshape(N_BONES * 16, -1)
+
+
+def _roll_xy(q_now: Array, q_before: Array, radius: float) -> tuple[Array, Array]:
+    """Horizontal rolling step ``delta_phi x (R z_up) = R (phi_y, -phi_x)`` of a sphere whose
+    rotation went from ``q_before`` to ``q_now`` (unit, (..., 4)), ``delta_phi`` the rotation
+    vector of ``q_now q_before*`` (shortest way round)."""
+    aw, ax, ay, az = q_now[..., 0], q_now[..., 1], q_now[..., 2], q_now[..., 3]
+    bw, bx, by, bz = q_before[..., 0], q_before[..., 1], q_before[..., 2], q_before[..., 3]
+    w = aw * bw + ax * bx + ay * by + az * bz
+    x = -aw * bx + ax * bw - ay * bz + az * by
+    y = -aw * by + ax * bz + ay * bw - az * bx
+    z = -aw * bz - ax * by + ay * bx + az * bw
+    sign = np.where(w < 0.0, -1.0, 1.0)
+    s = np.sqrt(x * x + y * y + z * z)
+    safe = np.where(s > 0.0, s, 1.0)
+    k = np.where(s > 0.0, 2.0 * np.arctan2(s, np.abs(w)) / safe, 2.0) * sign * radius
+    return k * y, -k * x
+
+
 def _check_q(q_world_bone: ArrayLike, leading: tuple[int, ...] | None) -> tuple[Array, Array]:
     """Validate rotations (shape ``leading + (10, 4)``, finite, unit within tolerance); return
     them normalised and their squared norms."""
@@ -242,10 +291,16 @@ class FootAnchoredSolver:
     def __init__(self, skeleton: Skeleton, params: SolverParams | None = None) -> None:
         self.skeleton = skeleton
         self.params = params if params is not None else SolverParams()
-        self._g = kinematic_matrix(skeleton)
         self._eps = float(self.params.planted_epsilon_m)
         self._keep = 1.0 - float(self.params.pullback_fraction)
-        self._floor = skeleton.ankle_height_m
+        self._rocker = self.params.contact == "rocker"
+        if self._rocker:
+            self._radius, offset = rocker_geometry(skeleton, self.params)
+            self._g = _rocker_matrix(skeleton, offset)
+            self._floor = self._radius  # the centre's height when the sphere touches the floor
+        else:
+            self._g = kinematic_matrix(skeleton)
+            self._floor = skeleton.ankle_height_m
         self.reset()
 
     def reset(self, p_world_root: ArrayLike | None = None) -> None:
@@ -253,7 +308,8 @@ class FootAnchoredSolver:
         ``p_world_root`` if given, else above the origin with the planted ankle on the floor."""
         self._p_root0 = _check_root(p_world_root)
         self._planted: int | None = None
-        self._anchor = [0.0, 0.0, 0.0]
+        self._anchor = [0.0, 0.0, 0.0]  # planted ankle, or planted rocker centre (world)
+        self._q_shin = (1.0, 0.0, 0.0, 0.0)  # rocker: the planted shin's rotation last frame
 
     @property
     def planted(self) -> int | None:
@@ -269,6 +325,8 @@ class FootAnchoredSolver:
         q, n2 = _check_q(q_world_bone, ())
         qn = q / np.sqrt(n2)[:, None]
         flat = (qn[:, :, None] * qn[:, None, :]).reshape(N_BONES * 16) @ self._g
+        if self._rocker:
+            return self._step_rocker(qn, flat)
         lx, ly, lz, rx, ry, rz = flat[_ANKLE_SLICE].tolist()
         rel = flat.reshape(-1, 3)
         a = self._anchor
@@ -294,6 +352,53 @@ class FootAnchoredSolver:
         else:
             root = (a[0] - rx, a[1] - ry, a[2] - rz)
         return Pose(qn, rel + root, self._planted)  # Eq. 9 for every other joint
+
+    def _step_rocker(self, qn: Array, flat: Array) -> Pose:
+        """The rocker contact: ``flat`` holds the 15 joints then the two sphere centres, all
+        relative to the root."""
+        lx, ly, lz, rx, ry, rz = flat[_N_OUT:].tolist()
+        rel = flat[:_N_OUT].reshape(-1, 3)
+        a = self._anchor
+        d = rz - lz  # the spheres have one radius: comparing centres compares lowest points
+        if self._planted is None:
+            self._planted = PLANTED_RIGHT if d < 0.0 else PLANTED_LEFT
+            c = (lx, ly, lz) if self._planted == PLANTED_LEFT else (rx, ry, rz)
+            if self._p_root0 is None:
+                self._anchor = a = [c[0], c[1], self._floor]
+            else:
+                self._anchor = a = [float(v) for v in self._p_root0 + np.array(c)]
+        else:
+            # Roll the planted sphere by its shin's rotation since the last frame: the centre
+            # moves by delta_phi x (R z_up), so the floor contact point does not slip.
+            bw, bx, by, bz = self._q_shin
+            aw, ax, ay, az = qn[SHIN_L + self._planted].tolist()
+            w = aw * bw + ax * bx + ay * by + az * bz
+            x = -aw * bx + ax * bw - ay * bz + az * by
+            y = -aw * by + ax * bz + ay * bw - az * bx
+            z = -aw * bz - ax * by + ay * bx + az * bw
+            s = math.sqrt(x * x + y * y + z * z)
+            k = 2.0 * math.atan2(s, abs(w)) / s if s > 0.0 else 2.0
+            k *= self._radius if w >= 0.0 else -self._radius
+            a[0] += k * y
+            a[1] -= k * x
+            if self._planted == PLANTED_LEFT:
+                if d < -self._eps:  # the right sphere is lower by more than epsilon
+                    a[0] += rx - lx
+                    a[1] += ry - ly
+                    a[2] += d
+                    self._planted = PLANTED_RIGHT
+            elif d > self._eps:
+                a[0] += lx - rx
+                a[1] += ly - ry
+                a[2] -= d
+                self._planted = PLANTED_LEFT
+        self._q_shin = tuple(qn[SHIN_L + self._planted].tolist())
+        a[2] = self._floor + self._keep * (a[2] - self._floor)  # pull-back of the centre
+        if self._planted == PLANTED_LEFT:
+            root = (a[0] - lx, a[1] - ly, a[2] - lz)  # centre -> ankle -> Eq. 10 up the leg
+        else:
+            root = (a[0] - rx, a[1] - ry, a[2] - rz)
+        return Pose(qn, rel + root, self._planted)
 
 
 def _pullback(s: Array, e_before: float, keep: float) -> Array:
@@ -356,9 +461,14 @@ def solve_batch(
     qn = q / np.sqrt(n2)[..., None]
 
     rel = _relative_joints(skeleton, qn)
+    rocker = params.contact == "rocker"
 
-    # Plant state: hysteresis on d(t), the same comparisons as the live solver.
+    # The contact points relative to the root: the ankles, or the rocker centres.
     ankles = rel[:, ANKLE_L : ANKLE_R + 1]  # (T, 2, 3) view: left, right (read before the += below)
+    if rocker:
+        radius, offset = rocker_geometry(skeleton, params)
+        ankles = ankles + quat.rotate(qn[:, SHIN_L : SHIN_R + 1], offset)  # a new array
+    # Plant state: hysteresis on d(t), the same comparisons as the live solver.
     d = ankles[:, 1, 2] - ankles[:, 0, 2]
     eps = float(params.planted_epsilon_m)
     first = PLANTED_RIGHT if d[0] < 0.0 else PLANTED_LEFT
@@ -374,8 +484,23 @@ def solve_batch(
     switch = np.flatnonzero(planted[1:] != planted[:-1]) + 1
     jump = np.zeros((n, 3))
     jump[switch] = p_planted[switch] - ankles[switch, planted[switch - 1]]
-    a0 = _initial_anchor(skeleton, rel[0], int(planted[0]), _check_root(p_world_root0))
-    floor = skeleton.ankle_height_m
+    root0 = _check_root(p_world_root0)
+    if rocker:
+        # Rolling: each frame the foot planted at the frame before rolls by its shin's
+        # rotation since then (before any switch, as in the live loop).
+        before = planted[:-1]
+        shin = qn[:, SHIN_L : SHIN_R + 1]
+        roll_x, roll_y = _roll_xy(
+            shin[np.arange(1, n), before], shin[np.arange(n - 1), before], radius
+        )
+        jump[1:, 0] += roll_x
+        jump[1:, 1] += roll_y
+        c0 = ankles[0, planted[0]]
+        a0 = [float(c0[0]), float(c0[1]), radius] if root0 is None else list(root0 + c0)
+        floor = radius
+    else:
+        a0 = _initial_anchor(skeleton, rel[0], int(planted[0]), root0)
+        floor = skeleton.ankle_height_m
     anchor = np.empty((n, 3))
     anchor[:, 0] = a0[0] + np.cumsum(jump[:, 0])
     anchor[:, 1] = a0[1] + np.cumsum(jump[:, 1])
