@@ -428,3 +428,45 @@ def test_buffer_shared_channel_taken_elsewhere_is_skipped():
     src.handle_datagram(p.rotation_data(2, 0, (1, 0, 0, 0)), ("h", 1), None, 1)
     assert buf.latest(14) is not None and buf.latest(13) is None
     buf.release(taken)
+
+
+def test_server_bytes_on_the_wire():
+    """A raw UDP client: the handshake reply, heartbeat, ping and SensorInfo ack, byte for byte."""
+    import socket
+
+    params = SlimeVRParams(host="127.0.0.1", port=0, heartbeat_s=0.1)
+    with SlimeVRSource(params, CHANNELS, log=lambda _m: None) as src:
+        client = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        client.bind(("127.0.0.1", 0))
+        client.settimeout(3.0)
+        try:
+            client.sendto(p.handshake(1, MAC), src.address)
+            got = [client.recv(2048) for _ in range(3)]
+            assert got[0] == p.HANDSHAKE_REPLY
+            assert p.heartbeat() in got[1:]
+            pings = [d for d in got[1:] if d[:4] == b"\x00\x00\x00\x0a"]
+            assert len(pings) == 1 and pings[0][:12] == p.header(10, 0) and len(pings[0]) == 16
+            client.sendto(p.sensor_info(2, 0, state=1, sensor_type=5), src.address)
+            for _ in range(10):
+                d = client.recv(2048)
+                if d[:4] == b"\x00\x00\x00\x0f":
+                    break
+            assert d == bytes.fromhex("0000000F 00 01".replace(" ", ""))
+        finally:
+            client.close()
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.lists(st.binary(max_size=80), max_size=8), st.lists(_TYPES, max_size=8))
+def test_fuzz_receiver_never_raises_and_publishes_only_unit_quaternions(blobs, types):
+    src, _ = _offline()
+    peer = ("10.0.0.5", 4000)
+    src.handle_datagram(p.handshake(1, MAC), peer, None, 0)
+    datagrams = list(blobs) + [
+        p.header(t, i + 2) + b for i, (t, b) in enumerate(zip(types, blobs, strict=False))
+    ]
+    for i, d in enumerate(datagrams):
+        src.handle_datagram(d, peer, None, i + 1)
+    for s in src.buffer.snapshot().samples:
+        if s is not None:
+            assert abs(np.linalg.norm(s.q_ref_sensor) - 1.0) < 1e-9
