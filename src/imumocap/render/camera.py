@@ -145,8 +145,8 @@ def third_person(p_world_joint: Array, height_m: float = 1.75, fov_deg: float = 
     looking along world +Y, so the target area in front stays framed whatever the torso does.
     """
     shoulder = np.asarray(p_world_joint)[_JOINT_SHOULDER_R]
-    eye = shoulder + height_m * np.array([0.42, -1.2, 0.2])
-    target = shoulder + height_m * np.array([0.3, 1.6, -0.1])
+    eye = shoulder + height_m * np.array([0.42, -1.5, 0.25])
+    target = shoulder + height_m * np.array([0.3, 1.6, -0.45])
     return Camera(eye, target, fov_deg=fov_deg)
 
 
