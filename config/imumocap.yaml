@@ -38,6 +38,10 @@ calibration:
   use_bow: false            # add a forward bow so the pelvis gets its own heading
   min_rotation_deg: 10.0    # a bone that turned less than this between poses is named and the
                             # pose repeated; also the least intended swing a bone calibrates from
+  initial_offset: final     # q0 of Eq. 2-3: final (paper) | mean (of both attention readings)
+  heading_reference: first  # swings of Eq. 5 from: first attention (paper) | mean (of both)
+  heading_pose: tpose_first # with use_bow: tpose_first | largest_swing (torso from the bow)
+  sample_window_s: 0.0      # average each pose over the countdown's last seconds (0 = one reading)
   # Each bone's intended rotation from attention into the modified T-pose, as a rotation vector
   # in the world frame (X right, Y toward the screen, Z up), degrees. Each bone's heading sign
   # follows from these (left and right limbs turn opposite ways); see docs/calibration.md.
@@ -67,6 +71,9 @@ smoothing:                  # off by default; added lag at 100 Hz in docs/calibr
 solver:
   planted_epsilon_m: 0.0005 # paper IV.F.2: 0.0005 units; the other ankle must be this much lower
   pullback_fraction: 0.5    # paper: half-way back to the floor each frame
+  contact: ankle            # ankle (paper: planted ankle held still) or rocker (rolling foot)
+  rocker_radius_leg_fraction: 0.3 # rocker radius / leg length (roll-over shapes, Hansen 2004)
+  rocker_forward_offset_m: 0.0    # rocker's floor contact ahead of the ankle at attention
 
 sensors:
   source: demo              # demo (built-in performer, no hardware) | ports | slimevr

@@ -3,6 +3,7 @@
 Pure: no threads, no I/O, no rendering. See ``docs/calibration.md`` for the maths in our frame.
 """
 
+from imumocap.calibration.averaging import mean_rotation, window_mean
 from imumocap.calibration.calibrate import (
     Calibration,
     CalibrationReport,
@@ -37,9 +38,11 @@ __all__ = [
     "calibrate",
     "calibration_report",
     "heading_drift",
+    "mean_rotation",
     "recalibrate_heading",
     "remap_to_world",
     "schedule_from_events",
     "unity_from_world_point",
     "unity_from_world_quat",
+    "window_mean",
 ]

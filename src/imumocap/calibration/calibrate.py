@@ -50,6 +50,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from imumocap.bones import BONE_INDEX, BONES, N_BONES
+from imumocap.calibration.averaging import mean_rotation
 from imumocap.calibration.params import CalibrationParams
 from imumocap.calibration.remap import left_matrix, remap_matrix, right_matrix
 from imumocap.errors import CalibrationError, ConfigError, QuaternionError
@@ -129,7 +130,9 @@ def heading_sources(params: CalibrationParams) -> tuple[HeadingSource, ...]:
 
     ``"tpose"`` if its intended T-pose swing is at least ``min_rotation_deg``; else ``"bow"`` if
     ``use_bow`` and its bow swing is; else ``"torso"`` (it takes the torso's correction, paper
-    IV.D: the pelvis by default).
+    IV.D: the pelvis by default). With ``heading_pose: largest_swing`` and ``use_bow``, a bone
+    that turns enough in both poses takes the one it is meant to turn more in (the torso: the
+    bow's 30 deg rather than the T-pose's 15 deg lean).
 
     Raises
     ------
@@ -141,7 +144,10 @@ def heading_sources(params: CalibrationParams) -> tuple[HeadingSource, ...]:
     _, tilt_b = ideal_headings(params, "bow")
     out: list[HeadingSource] = []
     for i in range(N_BONES):
-        if tilt_t[i] >= min_rad:
+        bow_ok = params.use_bow and tilt_b[i] >= min_rad
+        if bow_ok and params.heading_pose == "largest_swing" and tilt_b[i] > tilt_t[i]:
+            out.append("bow")
+        elif tilt_t[i] >= min_rad:
             out.append("tpose")
         elif params.use_bow and tilt_b[i] >= min_rad:
             out.append("bow")
@@ -246,7 +252,8 @@ class Calibration:
         Heading corrections ``h = about_z(psi)`` (Eq. 7-8); left and right multiplied.
         Set by :func:`calibrate`, updated by :func:`recalibrate_heading`.
     q_ref_sensor_attention : ndarray (10, 4), unit (w, x, y, z)
-        ``q0``: the readings at the final attention pose (Eq. 2-3), right multiplied (conjugate).
+        ``q0``: the readings at the final attention pose (Eq. 2-3), or with ``initial_offset:
+        mean`` the average of the first and final ones; right multiplied (conjugate).
     q_import : ndarray (10, 4), unit (w, x, y, z)
         Imported model's bone offsets (Eq. 4), right multiplied; identity for built-in meshes.
     drift_angle_rad : ndarray (10,)
@@ -372,7 +379,12 @@ def calibrate(
         Remapped readings ``q_ref_sensor`` in BONES order at the first attention pose, the
         modified T-pose and the final attention pose (``q0``).
     params : CalibrationParams
-        Pose definitions, ``use_bow`` and ``min_rotation_deg``.
+        Pose definitions, ``use_bow``, ``min_rotation_deg``, ``heading_pose``, and the two
+        attention options: ``initial_offset`` (``final``: ``q0 = q_attention_final``, paper;
+        ``mean``: ``q0 = mean_rotation`` of the two attention readings, i.e.
+        ``slerp(q_attention, q_attention_final, 1/2)`` sign-aligned, per bone) and
+        ``heading_reference`` (``first``: the swings of Eq. 5 are ``q_T q_attention*``, paper;
+        ``mean``: ``q_T q_mean*`` with the same average).
     q_bow : ndarray (10, 4), optional
         Readings in the bow; required when ``params.use_bow``.
     q_import : ndarray (10, 4), optional
@@ -392,7 +404,13 @@ def calibrate(
     if not report.ok:
         raise CalibrationError(str(report.message()))
     q_a = _readings(q_attention, "q_attention")
-    q0 = _readings(q_attention_final, "q_attention_final")
+    q_f = _readings(q_attention_final, "q_attention_final")
+    # The two attention poses are held independently: their average carries half the variance
+    # of either one's pose error (docs/calibration.md, "Initial offset").
+    q_mean = mean_rotation(np.stack((q_a, q_f), axis=-2))
+    q0 = q_mean if params.initial_offset == "mean" else q_f  # Eq. 2-3
+    if params.heading_reference == "mean":
+        q_a = q_mean  # the reference of the swings of Eq. 5
     sources = report.heading_source
 
     alpha_t, _ = swing_heading(quat.multiply(_readings(q_tpose, "q_tpose"), quat.conjugate(q_a)))

@@ -49,8 +49,43 @@ class CalibrationParams:
     bow_rotvec_deg: dict[str, Vec3] = field(default_factory=lambda: dict(DEFAULT_BOW_DEG))
     #: A bone whose sensor turned less than this between two poses is reported as not rotated.
     min_rotation_deg: float = field(default=10.0, metadata={"min": 1.0, "max": 80.0, "unit": "deg"})
+    #: Initial offset ``q0`` of Eq. 2-3: ``final`` = the final attention reading (paper IV.E);
+    #: ``mean`` = the rotation average of the first and final attention readings, per bone. The
+    #: two attention poses are held independently, so ``mean`` halves the variance of the pose
+    #: error every bone keeps for the whole session (docs/calibration.md, "Initial offset").
+    initial_offset: Literal["final", "mean"] = "final"
+    #: Attention reading the swings of Eq. 5-7 are measured from: ``first`` = the first attention
+    #: pose (paper IV.E); ``mean`` = the same average of both attention readings as
+    #: ``initial_offset: mean`` (the attention pose's error tilts every measured swing axis).
+    heading_reference: Literal["first", "mean"] = "first"
+    #: Which pose a bone takes its heading from when several turn it enough: ``tpose_first``
+    #: (the T-pose whenever the bone turns in it; the bow only for bones that do not, i.e. the
+    #: pelvis); ``largest_swing`` (the pose it is meant to turn most in: the heading error is
+    #: about ``asin(sin(out of plane) / sin(swing))``, so the torso's 30 deg bow beats its 15 deg
+    #: lean). Identical unless ``use_bow``.
+    heading_pose: Literal["tpose_first", "largest_swing"] = "tpose_first"
+    #: Each pose's reading is the average of the readings in the last ``sample_window_s`` seconds
+    #: of its countdown (0 = the single reading at the end of the countdown, as in the paper).
+    sample_window_s: float = field(default=0.0, metadata={"min": 0.0, "max": 10.0, "unit": "s"})
 
     def __post_init__(self) -> None:
+        if self.initial_offset not in ("final", "mean"):
+            raise ValueError(
+                f"initial_offset: expected 'final' or 'mean', got {self.initial_offset!r}"
+            )
+        if self.heading_reference not in ("first", "mean"):
+            raise ValueError(
+                f"heading_reference: expected 'first' or 'mean', got {self.heading_reference!r}"
+            )
+        if self.heading_pose not in ("tpose_first", "largest_swing"):
+            raise ValueError(
+                f"heading_pose: expected 'tpose_first' or 'largest_swing', got {self.heading_pose!r}"
+            )
+        if not 0.0 <= self.sample_window_s <= self.countdown_s:
+            raise ValueError(
+                f"sample_window_s ({self.sample_window_s:g} s) must be within 0 and countdown_s "
+                f"({self.countdown_s:g} s)"
+            )
         _check_bones("tpose_rotvec_deg", self.tpose_rotvec_deg)
         _check_bones("bow_rotvec_deg", self.bow_rotvec_deg)
         missing = [b for b in BONES if b not in self.tpose_rotvec_deg]

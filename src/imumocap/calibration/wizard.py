@@ -8,6 +8,9 @@ Full schedule: ``attention`` (countdown, sample ``q_A``) -> ``tpose`` (countdown
 repeated while a bone did not rotate) -> optional ``bow`` (same) -> ``attention_final``
 (countdown, sample ``q0``) -> ``tracking``. Heading-only: ``heading`` (one attention countdown)
 -> ``tracking``. A sample waits, and says for which bones, while any sensor has no valid reading.
+With ``sample_window_s > 0`` a sample is, per bone, the :func:`mean_rotation` of the valid
+readings passed to :meth:`Wizard.update` in the last ``sample_window_s`` seconds before it (the
+end of the countdown, or later while it waits for sensors), instead of the latest reading alone.
 
 Events, drained by :meth:`Wizard.pop_events` for a recorder: ``("phase", phase, t_s)`` on entering
 a phase and ``("sample", phase, t_s)`` when a phase's pose is sampled. :func:`schedule_from_events`
@@ -24,6 +27,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from imumocap.bones import BONES, N_BONES
+from imumocap.calibration.averaging import mean_rotation
 from imumocap.calibration.calibrate import (
     Calibration,
     calibrate,
@@ -147,6 +151,8 @@ class Wizard:
         self._deadline = 0.0
         self._sample_times: list[float] = []
         self._samples: dict[Phase, Array] = {}
+        #: (now_s, readings (10, 4), valid (10,)) of the current countdown's last window
+        self._window: list[tuple[float, Array, NDArray[np.bool_]]] = []
         self._sampled: list[str] = []
         self._weak: tuple[str, ...] = ()
         self._weak_text: str | None = None
@@ -212,7 +218,8 @@ class Wizard:
         """
         if self._phase in (Phase.IDLE, Phase.TRACKING):
             return self._state
-        if now_s < self._deadline:
+        window_s = self.params.sample_window_s
+        if now_s < self._deadline - window_s:
             self._state = self._make_state(now_s, ())
             return self._state
         q = np.asarray(q_ref_sensor, dtype=np.float64)
@@ -221,11 +228,17 @@ class Wizard:
             raise CalibrationError(f"readings must have shape ({N_BONES}, 4), got {q.shape}")
         n = np.linalg.norm(q, axis=-1)
         ok = ok & np.isfinite(n) & (np.abs(n - 1.0) <= quat.UNIT_NORM_TOLERANCE)
+        q = q / np.where(ok, n, 1.0)[:, None]
+        if window_s > 0.0:
+            self._collect(now_s, q, ok, window_s)
+            if now_s < self._deadline:
+                self._state = self._make_state(now_s, ())
+                return self._state
         missing = tuple(b for b, good in zip(BONES, ok, strict=True) if not good)
         if missing:
             self._state = self._make_state(now_s, missing)
             return self._state
-        self._sample(now_s, q / n[:, None])
+        self._sample(now_s, self._window_mean(q) if window_s > 0.0 else q)
         self._state = self._make_state(now_s, ())
         return self._state
 
@@ -244,8 +257,22 @@ class Wizard:
         self._state = self._make_state(now_s, ())
         return self._state
 
+    def _collect(self, now_s: float, q: Array, ok: NDArray[np.bool_], window_s: float) -> None:
+        """Keep this frame's valid readings; forget those older than the window."""
+        self._window = [w for w in self._window if w[0] > now_s - window_s]
+        self._window.append((float(now_s), q.copy(), ok.copy()))
+
+    def _window_mean(self, q_now: Array) -> Array:
+        """Per bone, the mean of the window's valid readings (``q_now`` is valid and among them)."""
+        out = np.empty((N_BONES, 4))
+        for b in range(N_BONES):
+            rows = [w[1][b] for w in self._window if w[2][b]]
+            out[b] = mean_rotation(np.array(rows)) if rows else q_now[b]
+        return out
+
     def _enter(self, phase: Phase, now_s: float) -> None:
         self._phase = phase
+        self._window = []
         self._events.append(("phase", phase.value, float(now_s)))
         if phase in POSE_OF_PHASE:
             self._deadline = (
