@@ -334,7 +334,9 @@ def test_bind_failure_is_a_device_error():
     with SlimeVRSource(SlimeVRParams(host="127.0.0.1", port=0), CHANNELS) as a:
         port = a.address[1]
         b = SlimeVRSource(SlimeVRParams(host="127.0.0.1", port=port), CHANNELS)
-        with pytest.raises(DeviceError, match=f"cannot listen on UDP 127.0.0.1:{port}"):
+        with pytest.raises(
+            DeviceError, match=f"cannot listen on UDP 127.0.0.1:{port} .*SlimeVR server app"
+        ):
             b.start()
 
 

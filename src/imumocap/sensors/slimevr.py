@@ -27,6 +27,7 @@ one.
 
 from __future__ import annotations
 
+import errno
 import math
 import select
 import socket
@@ -233,18 +234,23 @@ class SlimeVRSource:
         if self._thread is not None:
             return self
         host, port = self.params.host, self.params.port
+        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         try:
-            sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
             try:
                 sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RCVBUF_BYTES)
             except OSError:
                 pass
             sock.bind((host, port))
-        except OSError as e:
+        except (OSError, OverflowError) as e:
             sock.close()
+            if getattr(e, "errno", None) == errno.EADDRINUSE:
+                hint = "is the SlimeVR server app (or another imumocap) running? Quit it or set "
+                hint += "sensors.slimevr.port"
+            else:
+                hint = "check sensors.slimevr.host (0.0.0.0 listens everywhere)"
             raise DeviceError(
-                f"SlimeVR: cannot listen on UDP {host}:{port} ({e.strerror or e}); is another "
-                "SlimeVR server running? Set sensors.slimevr.port or stop it"
+                f"SlimeVR: cannot listen on UDP {host}:{port} "
+                f"({getattr(e, 'strerror', None) or e}); {hint}"
             ) from e
         sock.setblocking(False)
         self._sock = sock
