@@ -25,7 +25,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg,
     p = sub.add_parser(
         "vmc",
         help="stream a recording or the demo performer to a VMC (OSC) avatar receiver",
-        description=__doc__.split("\n\n", 1)[1] if __doc__ else None,
+        description=__doc__.split("\n\n", 1)[1].replace("``", "") if __doc__ else None,
     )
     p.add_argument("recording", nargs="?", metavar="REC", help="recording (.imurec or CSV)")
     p.add_argument("--source", choices=("demo",), help="the demo performer instead of REC")
