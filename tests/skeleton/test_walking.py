@@ -107,3 +107,81 @@ def test_run_keeps_a_foot_on_the_floor(rig):
     lowest = seq.p_world_joint[:, ANKLES, 2].min(axis=1)
     np.testing.assert_array_less(np.abs(lowest - rig.ankle_height_m), 0.02)
     assert seq.p_world_joint[-1, 0, 1] - seq.p_world_joint[0, 0, 1] > 20.0
+
+
+# --- the rolling-foot contact (contact="rocker") ------------------------------------------
+
+ROCKER = SolverParams(contact="rocker")
+
+
+@pytest.fixture(scope="module")
+def walk_10k_rocker(rig, walk_10k):
+    t, q, _, _ = walk_10k
+    return solve_batch(rig, ROCKER, t, q)
+
+
+def rocker_lowest_points(rig, seq):
+    from imumocap.bones import BONE_INDEX
+    from imumocap.geometry import quat
+    from imumocap.skeleton.solver import rocker_geometry
+
+    radius, offset = rocker_geometry(rig, ROCKER)
+    shins = [BONE_INDEX["shin_l"], BONE_INDEX["shin_r"]]
+    c = seq.p_world_joint[:, ANKLES] + quat.rotate(seq.q_world_bone[:, shins], offset)
+    return c - [0.0, 0.0, radius]
+
+
+def test_rocker_walk_covers_the_clip_travel(walk_10k, walk_10k_rocker):
+    _, _, p_root, ankle = walk_10k
+    seq = walk_10k_rocker
+    clip = p_root[-1] - p_root[0]
+    travel = seq.p_world_joint[-1, 0] - seq.p_world_joint[0, 0]
+    ankle_travel = ankle.p_world_joint[-1, 0] - ankle.p_world_joint[0, 0]
+    # The rolling foot recovers the heel-to-toe roll the ankle anchor loses (about 20%):
+    # measured 1.8% long over 166 s at 60 Hz with the default radius (0.3 leg length; the
+    # ankle anchor: 23% short).
+    assert 0.96 * clip[1] < travel[1] < 1.04 * clip[1]
+    assert travel[1] > ankle_travel[1] + 0.15 * clip[1]
+    assert abs(travel[0]) < 0.05 * travel[1]
+    switches = np.count_nonzero(np.diff(seq.planted))
+    assert 0.8 * 2 * (N_FRAMES / 60 / 1.267) < switches < 1.2 * 2 * (N_FRAMES / 60 / 1.267)
+
+
+def test_rocker_lowest_sphere_point_stays_on_the_floor(rig, walk_10k_rocker):
+    low = rocker_lowest_points(rig, walk_10k_rocker)
+    lowest = low[:, :, 2].min(axis=1)
+    np.testing.assert_array_less(np.abs(lowest), 0.005)
+    err = np.abs(lowest)
+    assert err[-1000:].mean() < err[:1000].mean() + 1e-4
+    # The ankles ride a little higher than with the ankle anchor (the sphere lifts the ankle as
+    # the shin tilts), never below their flat-foot height.
+    ankle_low = walk_10k_rocker.p_world_joint[:, ANKLES, 2].min(axis=1)
+    assert ankle_low.min() > rig.ankle_height_m - 0.005
+    assert ankle_low.max() < rig.ankle_height_m + 0.03
+
+
+def test_rocker_planted_contact_moves_only_by_rolling(rig, walk_10k, walk_10k_rocker):
+    # While a foot stays planted its sphere's floor point moves exactly as far as its shin's
+    # rotation rolls it (delta_phi x R z_up) and no more: the sphere never slides.
+    from imumocap.bones import BONE_INDEX
+    from imumocap.geometry import quat
+    from imumocap.skeleton.solver import rocker_geometry
+
+    seq = walk_10k_rocker
+    radius, _ = rocker_geometry(rig, ROCKER)
+    low = rocker_lowest_points(rig, seq)
+    k = np.arange(len(seq) - 1)
+    side = seq.planted[:-1]
+    same = seq.planted[1:] == side
+    step = (low[k + 1, side] - low[k, side])[same]
+    shin = seq.q_world_bone[:, [BONE_INDEX["shin_l"], BONE_INDEX["shin_r"]]]
+    dphi = quat.to_rotvec(quat.multiply(shin[k + 1, side], quat.conjugate(shin[k, side])))[same]
+    np.testing.assert_allclose(step[:, :2], np.cross(dphi, [0, 0, radius])[:, :2], atol=1e-9)
+    assert np.abs(step[:, 1]).max() > 1e-3  # it really rolls
+
+
+def test_live_rocker_walks_the_same_path(rig, walk_10k, walk_10k_rocker):
+    _, q, _, _ = walk_10k
+    solver = FootAnchoredSolver(rig, ROCKER)
+    p = np.array([solver.step(q[i]).p_world_joint for i in range(2000)])
+    assert np.max(np.abs(p - walk_10k_rocker.p_world_joint[:2000])) <= 1e-9
