@@ -370,3 +370,212 @@ def test_heading_error_is_the_swing_direction_error():
     assert np.degrees(abs(cal.drift_angle_rad[leg])) == pytest.approx(
         np.degrees(np.arctan(np.tan(deg(5.0)) / np.tan(deg(25.0)))), abs=0.5
     )
+
+
+# --- options: averaged attention, heading pose (docs/calibration.md, "Imperfect poses") ------
+
+ALL_OPTIONS = dict(initial_offset="mean", heading_reference="mean", heading_pose="largest_swing")
+
+
+def pose_errors(rng, shape, max_deg=5.0):
+    """Held-pose errors: a random axis, an angle uniform in [0, max_deg] (the eval error model)."""
+    axis = rng.normal(size=(*shape, 3))
+    axis /= np.linalg.norm(axis, axis=-1, keepdims=True)
+    return quat.from_axis_angle(axis, rng.uniform(0.0, deg(max_deg), shape))
+
+
+def imperfect_readings(player, params, errors):
+    """Readings of each pose held with ``errors[pose]`` (10, 4) left-multiplied on its truth."""
+    names = ["attention", "tpose", "attention_final"] + (["bow"] if params.use_bow else [])
+    return {n: player.reading(quat.multiply(errors[n], pose_truth(params, n))) for n in names}
+
+
+def calibrate_from(readings, params):
+    return calibrate(
+        readings["attention"],
+        readings["tpose"],
+        readings["attention_final"],
+        params,
+        q_bow=readings.get("bow"),
+    )
+
+
+def true_psi(player):
+    """The exact heading correction: minus the yaw of ``q_ref_world about_z(phi)``."""
+    g = quat.multiply(player.q_ref_world, quat.about_z(player.phi_rad))
+    return -2.0 * np.arctan2(g[..., 3], g[..., 0])
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_options_change_nothing_when_the_poses_are_held_perfectly(seed):
+    rng = np.random.default_rng(SEED + seed)
+    player = make_player(rng, pelvis_shares_torso=False)
+    params = CalibrationParams(use_bow=True, **ALL_OPTIONS)
+    cal = run_calibration(player, params)
+    assert cal.heading_source[BONE_INDEX["torso"]] == "bow"
+    err = tracking_error(player, cal, rng)
+    assert err.max() < 1e-6, np.degrees(err.max(axis=0))
+
+
+def test_mean_attention_cancels_opposite_attention_errors():
+    # The two attention poses held 4 deg off about the same axis, in opposite senses: their
+    # average is the exact attention, so with both options every bone is exact; the paper's
+    # final reading keeps the 4 deg (and the first one tilts the measured swing axes).
+    rng = np.random.default_rng(SEED)
+    player = make_player(rng, pelvis_shares_torso=False)
+    e = pose_errors(rng, (N_BONES,), 4.0)
+    e = quat.from_rotvec(quat.to_rotvec(e) / np.linalg.norm(quat.to_rotvec(e), axis=-1)[:, None]
+                         * deg(4.0))  # fmt: skip
+    errors = {"attention": e, "attention_final": quat.conjugate(e), "tpose": IDENT, "bow": IDENT}
+    params = CalibrationParams(use_bow=True)
+    readings = imperfect_readings(player, params, errors)
+    test_rng = np.random.default_rng(SEED + 1)
+    paper = tracking_error(player, calibrate_from(readings, params), test_rng)
+    both = CalibrationParams(use_bow=True, initial_offset="mean", heading_reference="mean")
+    test_rng = np.random.default_rng(SEED + 1)
+    fixed = tracking_error(player, calibrate_from(readings, both), test_rng)
+    assert fixed.max() < 1e-6
+    assert np.median(paper) > deg(3.0)
+    # the offset alone: q0 is the exact attention reading, the heading still uses the first pose
+    cal = calibrate_from(readings, dataclasses.replace(params, initial_offset="mean"))
+    quat.assert_quat_close(cal.q_ref_sensor_attention, player.reading(IDENT), atol_rad=1e-9)
+
+
+def test_mean_initial_offset_halves_the_variance_of_the_kept_pose_error():
+    # The error a bone keeps for the session is its q0 error: the tracked attention pose shows
+    # it. Pose errors uniform 0-5 deg: RMS 5/sqrt(3) = 2.89 deg with the final reading alone,
+    # 2.89/sqrt(2) = 2.04 deg with the average of two independently held attention poses.
+    rng = np.random.default_rng(SEED)
+    kept = {"final": [], "mean": []}
+    for _ in range(300):
+        player = make_player(rng)
+        errors = {
+            n: pose_errors(rng, (N_BONES,)) for n in ("attention", "tpose", "attention_final")
+        }
+        readings = imperfect_readings(player, CalibrationParams(), errors)
+        for offset in kept:
+            # (min_rotation_deg 5: 1.4 % of such T-poses turn the torso less than 10 deg)
+            params = CalibrationParams(initial_offset=offset, min_rotation_deg=5.0)
+            cal = calibrate_from(readings, params)
+            kept[offset].append(quat.angle_between(cal.apply(player.reading(IDENT)), IDENT))
+    rms = {k: float(np.degrees(np.sqrt(np.mean(np.square(v))))) for k, v in kept.items()}
+    assert rms["final"] == pytest.approx(5.0 / np.sqrt(3.0), rel=0.05), rms
+    assert rms["mean"] / rms["final"] == pytest.approx(1.0 / np.sqrt(2.0), abs=0.04), rms
+
+
+def heading_error_deg(params, n_players=600, seed=SEED):
+    """Mean |psi error| (10,) in degrees over players holding every pose 0-5 deg off."""
+    # 1.4 % of such T-poses turn the torso less than the default 10 deg: accept them all here
+    params = dataclasses.replace(params, min_rotation_deg=5.0)
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(n_players):
+        player = make_player(rng, pelvis_shares_torso=False)
+        names = ("attention", "tpose", "bow", "attention_final")
+        errors = {n: pose_errors(rng, (N_BONES,)) for n in names}
+        cal = calibrate_from(imperfect_readings(player, params, errors), params)
+        d = cal.drift_angle_rad - true_psi(player)
+        out.append(np.abs(np.angle(np.exp(1j * d))))
+    return np.degrees(np.mean(out, axis=0))
+
+
+def test_heading_error_per_bone_from_imperfect_poses():
+    # The figures of docs/calibration.md ("Imperfect poses"), 600 players x 2 sides each.
+    paper = heading_error_deg(CalibrationParams(use_bow=True))
+    legs = np.mean([paper[BONE_INDEX[b]] for b in ("thigh_l", "thigh_r", "shin_l", "shin_r")])
+    arms = np.mean([paper[BONE_INDEX[b]] for b in ("upper_arm_l", "upper_arm_r", "forearm_l",
+                                                    "forearm_r")])  # fmt: skip
+    assert arms == pytest.approx(1.85, abs=0.15)  # swing 90 deg
+    assert legs == pytest.approx(4.4, abs=0.3)  # swing 25 deg
+    assert paper[BONE_INDEX["torso"]] == pytest.approx(7.2, abs=0.7)  # lean 15 deg
+    assert paper[BONE_INDEX["pelvis"]] == pytest.approx(3.7, abs=0.4)  # bow 30 deg
+    # the torso from the bow: as good as the pelvis, about half its T-pose error
+    best = heading_error_deg(CalibrationParams(use_bow=True, heading_pose="largest_swing"))
+    assert best[BONE_INDEX["torso"]] == pytest.approx(3.7, abs=0.4)
+    np.testing.assert_allclose(np.delete(best, BONE_INDEX["torso"]),
+                               np.delete(paper, BONE_INDEX["torso"]), atol=1e-9)  # fmt: skip
+    # measuring the swings from the mean attention: every bone about 13 % better
+    ref = heading_error_deg(CalibrationParams(use_bow=True, heading_reference="mean"))
+    assert np.all(ref / paper < 0.93) and np.all(ref / paper > 0.8), ref / paper
+
+
+def test_wider_legs_do_not_halve_the_leg_heading_error():
+    # Error ~ asin(sin(out of plane) / sin(swing)): 35 deg instead of 25 gives the factor
+    # sin 25 / sin 35 = 0.74, not 0.5 (halving needs about 58 deg per leg).
+    tpose = dict(CalibrationParams().tpose_rotvec_deg)
+    for b, s in (("thigh_l", 1.0), ("shin_l", 1.0), ("thigh_r", -1.0), ("shin_r", -1.0)):
+        tpose[b] = (0.0, 35.0 * s, 0.0)
+    legs = [BONE_INDEX[b] for b in ("thigh_l", "thigh_r", "shin_l", "shin_r")]
+    base = heading_error_deg(CalibrationParams(use_bow=True))[legs].mean()
+    wide = heading_error_deg(CalibrationParams(use_bow=True, tpose_rotvec_deg=tpose))[legs].mean()
+    ratio = np.sin(deg(25.0)) / np.sin(deg(35.0))
+    assert wide / base == pytest.approx(ratio, abs=0.05), (base, wide)
+
+
+def test_limb_chain_headings_are_independent():
+    # Thigh and shin (upper arm and forearm) swing about the same intended axis, but each
+    # sensor's reference heading is its own: their corrections differ by a uniform random angle,
+    # so neither tells anything about the other.
+    rng = np.random.default_rng(SEED)
+    diffs = []
+    for _ in range(400):
+        player = make_player(rng)
+        cal = run_calibration(player, CalibrationParams())
+        psi = cal.drift_angle_rad
+        diffs.append(psi[BONE_INDEX["shin_l"]] - psi[BONE_INDEX["thigh_l"]])
+    d = np.angle(np.exp(1j * np.array(diffs)))
+    # a uniform angle: mean resultant length near 0 (|E exp(i d)| < 0.1 for 400 draws)
+    assert abs(np.mean(np.exp(1j * d))) < 0.1
+
+
+def test_torso_lean_out_of_plane_is_fixed_by_taking_the_bow():
+    # The torso leans its 15 deg, then tips 5 deg toward the screen: atan(sin 5 / tan 15) = 18.0 deg of
+    # heading error from the T-pose; the bow (held well) gives it exactly.
+    rng = np.random.default_rng(SEED)
+    player = make_player(rng, pelvis_shares_torso=False)
+    errors = {n: IDENT for n in ("attention", "bow", "attention_final")}
+    t_err = IDENT.copy()
+    t_err[BONE_INDEX["torso"]] = quat.from_rotvec([deg(5.0), 0.0, 0.0])
+    errors["tpose"] = t_err
+    i = BONE_INDEX["torso"]
+    for pose, expected in (("tpose_first", 18.0), ("largest_swing", 0.0)):
+        params = CalibrationParams(use_bow=True, heading_pose=pose)
+        cal = calibrate_from(imperfect_readings(player, params, errors), params)
+        d = cal.drift_angle_rad[i] - true_psi(player)[i]
+        assert np.degrees(abs(np.angle(np.exp(1j * d)))) == pytest.approx(expected, abs=0.3)
+
+
+def test_heading_pose_sources_and_weak_bow_torso():
+    best = CalibrationParams(use_bow=True, heading_pose="largest_swing")
+    src = heading_sources(best)
+    assert src[BONE_INDEX["pelvis"]] == src[BONE_INDEX["torso"]] == "bow"
+    assert set(np.delete(np.array(src), [0, 1])) == {"tpose"}
+    # without the bow the option changes nothing
+    assert heading_sources(CalibrationParams(heading_pose="largest_swing")) == heading_sources(
+        CalibrationParams()
+    )
+    # a torso that did not bend is named in the bow
+    rng = np.random.default_rng(SEED)
+    player = make_player(rng, pelvis_shares_torso=False)
+    q_b = pose_truth(best, "bow")
+    q_b[BONE_INDEX["torso"]] = quat.IDENTITY
+    q_a = player.reading(IDENT)
+    with pytest.raises(CalibrationError, match=r"between attention and bow: torso \(0.0 deg\)"):
+        calibrate(q_a, player.reading(pose_truth(best, "tpose")), q_a, best, player.reading(q_b))
+
+
+@pytest.mark.parametrize(
+    "key, value",
+    [
+        ("initial_offset", "first"),
+        ("heading_reference", "final"),
+        ("heading_pose", "bow"),
+        ("sample_window_s", 5.0),  # longer than the 4 s countdown
+        ("sample_window_s", -0.1),
+    ],
+)
+def test_option_values_are_checked(key, value):
+    with pytest.raises(ValueError):
+        CalibrationParams(**{key: value})
+    with pytest.raises(ConfigError):
+        config.from_mapping(CalibrationParams, {key: value})
