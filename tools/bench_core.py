@@ -1,5 +1,6 @@
 """Per-frame cost of the live core (remap + calibration + smoothing off + skeleton step), the batch
-solver's throughput, and both against a straightforward per-bone SciPy implementation.
+solver's throughput, and both against a straightforward per-bone SciPy implementation; the same
+step and batch with the optional rolling-foot contact (``contact=rocker``).
 
 The input is real motion: the DeepMimic walk, looped, worn by a synthetic player whose ten
 sensors have random reference headings, random strap mountings and a device axis convention
@@ -155,6 +156,11 @@ def main() -> None:
     q_cal = cal.apply(remap.apply(stream))
     step_ns = time_frames(solver.step, q_cal)
 
+    # The optional rolling-foot contact (not in the paper): the same step with contact=rocker.
+    rocker_params = SolverParams(contact="rocker")
+    rocker = FootAnchoredSolver(skeleton, rocker_params)
+    rocker_ns = time_frames(rocker.step, q_cal)
+
     # Correctness: calibrated readings give back the truth, so the skeletons agree.
     solver.reset()
     live_pose = np.array([solver.step(q).p_world_joint for q in q_cal[:2000]])
@@ -182,6 +188,15 @@ def main() -> None:
     solver.reset()
     loop_pose = np.array([solver.step(q).p_world_joint for q in q_batch[:5000]])
     batch_error_m = float(np.max(np.abs(loop_pose - seq.p_world_joint[:5000])))
+    best = np.inf
+    for _ in range(3):
+        t0 = time.perf_counter()
+        seq = solve_batch(skeleton, rocker_params, t_s, q_batch)
+        best = min(best, time.perf_counter() - t0)
+    rocker_batch_fps = N_BATCH / best
+    rocker.reset()
+    loop_pose = np.array([rocker.step(q).p_world_joint for q in q_batch[:5000]])
+    rocker_batch_error_m = float(np.max(np.abs(loop_pose - seq.p_world_joint[:5000])))
 
     result = {
         "machine": f"{os.cpu_count()} cores, no GPU, {platform.processor() or platform.machine()}",
@@ -195,15 +210,19 @@ def main() -> None:
         "calibration_apply_median_us": percentile_us(cal_ns, 50),
         "skeleton_step_median_us": percentile_us(step_ns, 50),
         "skeleton_step_p99_us": percentile_us(step_ns, 99),
+        "rocker_step_median_us": percentile_us(rocker_ns, 50),
+        "rocker_step_p99_us": percentile_us(rocker_ns, 99),
         "scipy_per_bone_step_median_us": percentile_us(base_ns, 50),
         "scipy_per_bone_step_p99_us": percentile_us(base_ns, 99),
         "step_speedup_vs_scipy": percentile_us(base_ns, 50) / percentile_us(step_ns, 50),
         "frames_batch": N_BATCH,
         "batch_frames_per_s": batch_fps,
         "batch_speedup_vs_scipy_loop": batch_fps / base_fps,
+        "rocker_batch_frames_per_s": rocker_batch_fps,
         "calibrated_vs_truth_max_error_m": calibration_error_m,
         "scipy_vs_ours_max_error_m": baseline_error_m,
         "batch_vs_step_max_error_m": batch_error_m,
+        "rocker_batch_vs_step_max_error_m": rocker_batch_error_m,
     }
     for k, v in result.items():
         print(f"{k:36s} {v:>14.6g}" if isinstance(v, float) else f"{k:36s} {v!s:>14}")
