@@ -285,7 +285,9 @@ class FootAnchoredSolver:
     skeleton : Skeleton
         Bone geometry (:meth:`Skeleton.from_body`, or a motion rig).
     params : SolverParams
-        ``planted_epsilon_m`` (the switch hysteresis) and ``pullback_fraction``.
+        ``planted_epsilon_m`` (the switch hysteresis), ``pullback_fraction``, and ``contact``:
+        ``"ankle"`` (the paper) or ``"rocker"`` (rolling feet of radius
+        ``rocker_radius_leg_fraction`` of leg length, see :func:`rocker_geometry`).
     """
 
     def __init__(self, skeleton: Skeleton, params: SolverParams | None = None) -> None:
@@ -309,7 +311,7 @@ class FootAnchoredSolver:
         self._p_root0 = _check_root(p_world_root)
         self._planted: int | None = None
         self._anchor = [0.0, 0.0, 0.0]  # planted ankle, or planted rocker centre (world)
-        self._q_shin = (1.0, 0.0, 0.0, 0.0)  # rocker: the planted shin's rotation last frame
+        self._q_shin: tuple[float, ...] = (1.0, 0.0, 0.0, 0.0)  # rocker: planted shin, last frame
 
     @property
     def planted(self) -> int | None:
@@ -440,6 +442,10 @@ def solve_batch(
     (a forward fill of the last trigger). The anchor moves only at switches (cumulative sums of
     the jumps) and its height error follows ``e(t) = (1 - f) (e(t-1) + s(t))``.
 
+    With ``contact="rocker"`` the same holds for the rocker centres (switch test on their
+    heights), and the horizontal anchor also advances each frame by the rolling step of the foot
+    planted at the frame before: one cumulative sum of rolling steps and jumps.
+
     Parameters
     ----------
     t_s : ndarray (T,)
@@ -479,7 +485,7 @@ def solve_batch(
     last = np.maximum.accumulate(np.where(trigger >= 0, np.arange(n), 0))
     planted = trigger[last]
 
-    # Anchor (the planted ankle, world): jumps at switches by (new ankle - old ankle).
+    # Anchor (the planted ankle or rocker centre, world): jumps at switches by (new - old).
     p_planted = np.where((planted == PLANTED_LEFT)[:, None], ankles[:, 0], ankles[:, 1])
     switch = np.flatnonzero(planted[1:] != planted[:-1]) + 1
     jump = np.zeros((n, 3))
