@@ -295,3 +295,100 @@ def test_cancel_clears_the_warnings_of_an_abandoned_run():
     s = wiz.cancel(9.0)
     assert s.phase is Phase.IDLE and s.warnings == () and s.weak_bones == ()
     assert wiz.pop_events()[-1] == ("phase", "idle", 9.0)
+
+
+# --- averaged samples (sample_window_s) -------------------------------------------------------
+
+
+def run_noisy(wiz, player, t0, t1, rng, noise_rms_deg=0.5, valid=None, log=None):
+    """As :func:`run`, with white sensor noise on every reading."""
+    sigma = np.radians(noise_rms_deg) / np.sqrt(3.0)
+    state = wiz.state
+    for k in range(round(t0 / DT), round(t1 / DT) + 1):
+        t = k * DT
+        q_true = pose_truth(wiz.params, state.pose) if state.pose else IDENT
+        q = quat.multiply(
+            player.reading(q_true), quat.from_rotvec(rng.normal(0, sigma, (N_BONES, 3)))
+        )
+        v = ALL_VALID if valid is None else valid(t)
+        if log is not None:
+            log.append((t, q, v))
+        state = wiz.update(t, q, v)
+    return state
+
+
+def test_window_sample_is_the_mean_of_the_last_window_readings():
+    from imumocap.calibration.averaging import window_mean
+
+    rng = np.random.default_rng(SEED)
+    player = make_player(rng)
+    params = CalibrationParams(sample_window_s=0.5)
+    wiz = Wizard(params)
+    wiz.start(0.0)
+    log = []
+    s = run_noisy(wiz, player, 0.0, 13.0, rng, log=log)
+    assert s.tracking
+    events = wiz.pop_events()
+    t_final = [t for kind, name, t in events if kind == "sample" and name == "attention_final"][0]
+    assert t_final == pytest.approx(12.0, abs=1e-9)  # the window does not move the sample
+    t = np.array([e[0] for e in log])
+    q = np.array([e[1] for e in log])
+    # the pipeline's call on the same samples gives the wizard's q0 (the documented interface)
+    expected = np.stack([window_mean(t, q[:, b], t_final, 0.5) for b in range(N_BONES)])
+    quat.assert_quat_close(s.calibration.q_ref_sensor_attention, expected, atol_rad=1e-12)
+    # and it is much closer to the noiseless reading than one noisy reading is
+    err = np.degrees(
+        quat.angle_between(s.calibration.q_ref_sensor_attention, player.reading(IDENT))
+    )
+    assert err.max() < 0.3, err
+
+
+def test_window_averaging_lowers_the_noise_of_every_pose():
+    # 0.5 deg RMS noise: one reading per pose leaves each bone about 0.5 deg off; 50 readings
+    # (0.5 s at 100 Hz) about 0.07 deg.
+    errs = {}
+    for window in (0.0, 0.5):
+        rng = np.random.default_rng(SEED)
+        out = []
+        for _ in range(8):
+            player = make_player(rng)
+            wiz = Wizard(CalibrationParams(sample_window_s=window))
+            wiz.start(0.0)
+            cal = run_noisy(wiz, player, 0.0, 13.0, rng).calibration
+            out.append(tracking_error(player, cal, rng, n=5))
+        errs[window] = float(np.degrees(np.sqrt(np.mean(np.square(out)))))
+    assert errs[0.0] > 0.5 and errs[0.5] < 0.25, errs
+
+
+def test_window_uses_only_valid_readings_and_a_replay_matches():
+    from imumocap.calibration.averaging import window_mean
+
+    rng = np.random.default_rng(SEED)
+    player = make_player(rng)
+    params = CalibrationParams(sample_window_s=0.5)
+    i = BONE_INDEX["forearm_l"]
+
+    def flaky(t):  # the forearm drops out for the first half of every window
+        v = ALL_VALID.copy()
+        v[i] = not (3.5 < (t % 4.0 or 4.0) <= 3.75)
+        return v
+
+    live = Wizard(params)
+    live.start(0.0)
+    log = []
+    s = run_noisy(live, player, 0.0, 13.0, rng, valid=flaky, log=log)
+    assert s.tracking
+    t = np.array([e[0] for e in log])
+    q = np.array([e[1] for e in log])
+    ok = np.array([e[2][i] for e in log])
+    expected = window_mean(t[ok], q[ok, i], 12.0, 0.5)
+    quat.assert_quat_close(s.calibration.q_ref_sensor_attention[i], expected, atol_rad=1e-12)
+    # replaying the log with the logged schedule gives the same calibration
+    runs = schedule_from_events(live.pop_events())
+    replay = Wizard(params)
+    replay.start(runs[0].start_s, runs[0].sample_times_s)
+    for tk, qk, vk in log:
+        r = replay.update(tk, qk, vk)
+    quat.assert_quat_close(
+        r.calibration.q_ref_sensor_attention, s.calibration.q_ref_sensor_attention, 1e-12
+    )
