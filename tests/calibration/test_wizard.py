@@ -329,7 +329,7 @@ def test_window_sample_is_the_mean_of_the_last_window_readings():
     s = run_noisy(wiz, player, 0.0, 13.0, rng, log=log)
     assert s.tracking
     events = wiz.pop_events()
-    t_final = [t for kind, name, t in events if kind == "sample" and name == "attention_final"][0]
+    t_final = next(t for kind, name, t in events if kind == "sample" and name == "attention_final")
     assert t_final == pytest.approx(12.0, abs=1e-9)  # the window does not move the sample
     t = np.array([e[0] for e in log])
     q = np.array([e[1] for e in log])
