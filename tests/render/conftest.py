@@ -2,8 +2,7 @@
 
 from __future__ import annotations
 
-import os
-import select
+import random
 import shutil
 import subprocess
 import sys
@@ -70,6 +69,28 @@ def gl_target() -> Iterator[Callable[..., object]]:
 # -- Xvfb ---------------------------------------------------------------------------------------
 
 
+def _x_server_accepts(sock: Path) -> bool:
+    """True once the X server behind ``sock`` completes a connection set-up.
+
+    The socket file appears (and -displayfd reports) before the server finishes starting; a
+    client connecting in between is refused, so readiness is an actual X11 set-up reply whose
+    first byte is 1 (success).
+    """
+    import socket
+
+    if not sock.exists():
+        return False
+    try:
+        with socket.socket(socket.AF_UNIX, socket.SOCK_STREAM) as s:
+            s.settimeout(1.0)
+            s.connect(str(sock))
+            # Little-endian set-up request: protocol 11.0, no authorisation.
+            s.sendall(b"l\x00\x0b\x00\x00\x00\x00\x00\x00\x00\x00\x00")
+            return s.recv(1) == b"\x01"
+    except OSError:
+        return False
+
+
 @pytest.fixture
 def xvfb_display(monkeypatch: pytest.MonkeyPatch) -> Iterator[str]:
     """Start a private Xvfb on a free display number, wait for its socket and point DISPLAY
@@ -77,31 +98,37 @@ def xvfb_display(monkeypatch: pytest.MonkeyPatch) -> Iterator[str]:
     exe = shutil.which("Xvfb")
     if exe is None:
         pytest.skip("Xvfb is not installed (Debian package xvfb)")
-    # -displayfd: Xvfb picks a free display number itself and writes it to the pipe once it
-    # accepts connections, so parallel test runs cannot race for the same number.
-    read_fd, write_fd = os.pipe()
-    proc = subprocess.Popen(
-        [exe, "-displayfd", str(write_fd), "-screen", "0", "640x480x24", "-nolisten", "tcp"],
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-        pass_fds=(write_fd,),
-    )
-    os.close(write_fd)
+    # A random high display number, tried until one is free and answers: low numbers (:0,
+    # :99) are what other X servers on a shared machine take first, and a socket file left by
+    # such a server must not be mistaken for ours.
+    rng = random.Random()
+    proc = None
     number = None
-    try:
-        ready, _, _ = select.select([read_fd], [], [], 10.0)
-        if ready:
-            text = os.read(read_fd, 64).decode().strip()
-            number = int(text) if text.isdigit() else None
-    finally:
-        os.close(read_fd)
-    sock = Path(f"/tmp/.X11-unix/X{number}")
-    deadline = time.monotonic() + 5.0
-    while number is not None and not sock.exists() and time.monotonic() < deadline:
-        time.sleep(0.02)
-    if number is None or proc.poll() is not None or not sock.exists():
+    for _ in range(6):
+        candidate = rng.randrange(200, 900)
+        if (
+            Path(f"/tmp/.X{candidate}-lock").exists()
+            or Path(f"/tmp/.X11-unix/X{candidate}").exists()
+        ):
+            continue
+        proc = subprocess.Popen(
+            [exe, f":{candidate}", "-screen", "0", "640x480x24", "-nolisten", "tcp"],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
+        sock = Path(f"/tmp/.X11-unix/X{candidate}")
+        deadline = time.monotonic() + 5.0
+        while proc.poll() is None and time.monotonic() < deadline:
+            if _x_server_accepts(sock):
+                number = candidate
+                break
+            time.sleep(0.05)
+        if number is not None:
+            break
         proc.kill()
         proc.wait()
+        proc = None
+    if proc is None or number is None:
         pytest.skip("Xvfb did not start")
     monkeypatch.setenv("DISPLAY", f":{number}")
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)

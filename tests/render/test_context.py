@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
 from render_helpers import GOLDEN_CAMERA, assert_images_close, image_difference
@@ -92,53 +96,24 @@ def test_image_comparison_fails_and_writes_pngs(tmp_path, monkeypatch):
 
 @pytest.mark.gl
 @pytest.mark.window
-def test_real_window_under_xvfb_matches_offscreen(xvfb_display, gl_target, skeleton, poses):
+def test_real_window_under_xvfb_matches_offscreen(
+    xvfb_display, gl_target, skeleton, poses, tmp_path
+):
+    # The window half runs in a fresh interpreter, as the app does: GL state of this test
+    # process (the EGL contexts of the other tests) must not decide whether glfw can open X.
     size = (160, 120)
-    try:
-        win = create_window(
-            *size, title="imumocap test", vsync=False, samples=4, software_samples=None
-        )
-    except RenderError as e:
-        pytest.skip(f"no GL window on Xvfb: {e}")
-    try:
-        assert win.size == size
-        r = Renderer(win, skeleton, RenderParams())
-        r.draw(poses["stride"], GOLDEN_CAMERA)
-        win.present()
-        on_screen = win.read_screen()
-        assert win.gl_error() == "GL_NO_ERROR"
-        win.swap_buffers()
-
-        # Events: callbacks only enqueue; poll_events drains in order.
-        win._on_key(win.window, win._glfw.KEY_C, 0, win._glfw.PRESS, 0)
-        win._on_key(win.window, win._glfw.KEY_ESCAPE, 0, win._glfw.PRESS, 0)
-        win._on_cursor(win.window, 10.0, 10.0)
-        win._on_cursor(win.window, 13.0, 8.0)
-        win._on_scroll(win.window, 0.0, 1.0)
-        events = win.poll_events()
-        keys = [e.key for e in events if e.kind == "key"]
-        assert keys[:2] == ["C", "ESCAPE"]
-        moves = [e for e in events if e.kind == "mouse_move"]
-        assert (moves[-1].dx, moves[-1].dy) == (3.0, -2.0)
-        assert any(e.kind == "scroll" and e.dy == 1.0 for e in events)
-        assert win.poll_events() == []
-
-        # A real resize through the window system arrives as an event and reallocates.
-        win._glfw.set_window_size(win.window, 200, 150)
-        got = []
-        for _ in range(100):
-            got += [e for e in win.poll_events() if e.kind == "resize"]
-            if got:
-                break
-            win._glfw.wait_events_timeout(0.05)
-        assert got, "no resize event within 5 s"
-        assert (got[-1].width, got[-1].height) == (200, 150)
-        assert win.size == (200, 150)
-        r.draw(poses["stride"], GOLDEN_CAMERA)
-        assert win.read_pixels().shape == (150, 200, 3)
-        r.release()
-    finally:
-        win.release()
+    out = tmp_path / "window.npy"
+    helper = Path(__file__).with_name("window_check.py")
+    proc = subprocess.run(
+        [sys.executable, str(helper), str(out), str(size[0]), str(size[1])],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    if proc.returncode == 77:
+        pytest.skip(f"no GL window on Xvfb: {proc.stdout.strip()}")
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    on_screen = np.load(out)
 
     off = gl_target(*size, samples=4)
     r2 = Renderer(off, skeleton, RenderParams())
