@@ -1,4 +1,4 @@
-"""Per-frame cost of remap + calibration, and the latency the smoothing filters add.
+"""Per-frame cost of remap + calibration, of averaging pose readings, and smoothing latency.
 
 Prints figures, then one JSON object on the last line. Run: ``python tools/bench_calibration.py``.
 """
@@ -11,8 +11,9 @@ import time
 import numpy as np
 
 from imumocap.bones import N_BONES
-from imumocap.calibration.calibrate import Calibration
-from imumocap.calibration.params import SmoothingParams
+from imumocap.calibration.averaging import mean_rotation, window_mean
+from imumocap.calibration.calibrate import Calibration, calibrate
+from imumocap.calibration.params import CalibrationParams, SmoothingParams
 from imumocap.calibration.remap import AxisRemap, axis_remap_quat
 from imumocap.calibration.smoothing import RotationSmoother
 from imumocap.geometry import quat
@@ -59,6 +60,23 @@ def timings() -> dict[str, float]:
         "fused_chain_us": median_us(lambda: np.matmul(chain, q[..., None])[..., 0]),
         "apply_batch_6000_frames_ms": batch_s * 1e3,
         "one_euro_update_us": median_us(euro_step, 5000),
+    }
+
+
+def averaging_timings() -> dict[str, float]:
+    """Cost of the averaged-pose options: one pose of ten bones, 50 readings each (0.5 s)."""
+    rng = np.random.default_rng(2)
+    q = quat.random(rng, (N_BONES, 50))
+    t = np.arange(400) * 0.01  # a 4 s countdown at 100 Hz, one channel
+    q_ch = quat.random(rng, (400,))
+    q_a = quat.random(rng, (N_BONES,))
+    q_t = quat.multiply(q_a, quat.from_rotvec(np.tile([0.0, 1.0, 0.0], (N_BONES, 1))))
+    mean_all = CalibrationParams(initial_offset="mean", heading_reference="mean")
+    return {
+        "mean_rotation_10x50_us": median_us(lambda: mean_rotation(q), 2000),
+        "window_mean_1ch_400_samples_us": median_us(lambda: window_mean(t, q_ch, 4.0, 0.5), 2000),
+        "calibrate_final_us": median_us(lambda: calibrate(q_a, q_t, q_a, CalibrationParams()), 500),
+        "calibrate_mean_us": median_us(lambda: calibrate(q_a, q_t, q_a, mean_all), 500),
     }
 
 
@@ -110,7 +128,7 @@ def latencies() -> dict[str, float]:
 
 
 def main() -> None:
-    result = {"rate_hz": RATE_HZ, **timings(), **latencies()}
+    result = {"rate_hz": RATE_HZ, **timings(), **averaging_timings(), **latencies()}
     for k, v in result.items():
         print(f"{k:36s} {v:10.2f}")
     print(json.dumps(result))
