@@ -189,8 +189,6 @@ def test_errors_are_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str])
     err = capsys.readouterr().err
     assert "already exists" in err and err.count("\n") == 1
     assert out.read_bytes() == b"keep"
-    assert cli.main(["record", str(tmp_path / "y.imurec"), "--duration", "1"]) == 2
-    assert "nothing to record" in capsys.readouterr().err
     assert cli.main(["record", str(tmp_path / "z.imurec"), "--duration", "0"]) == 2
     bad = ["record", str(tmp_path / "w.imurec"), "--url", "yostsim://dongle", "--sensors", "11"]
     assert cli.main(bad) == 2
@@ -223,3 +221,13 @@ def test_sigterm_handler_is_restored(tmp_path: Path) -> None:
         ]
     )
     assert signal.getsignal(signal.SIGTERM) is before
+
+
+def test_default_config_records_the_demo_performer(tmp_path: Path) -> None:
+    out = tmp_path / "demo.imurec"
+    assert cli.main(["record", str(out), "--duration", "1", "--quiet"]) == 0
+    rec = read_recording(out)
+    assert rec.complete
+    assert rec.channels() == [13, 14, 15, 16, 17, 18, 19, 20, 21, 22]
+    # The demo performer streams at about 100 Hz per channel.
+    assert 60 <= len(rec.samples_for(13)) <= 140

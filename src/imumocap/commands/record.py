@@ -129,12 +129,14 @@ def make_source(args: argparse.Namespace, cfg: config_mod.Config) -> Any:
         return PortsSource(params, cfg.channels)
     if args.sensors is not None or args.wired:
         raise ConfigError("--sensors and --wired go with --url")
-    if cfg.sensors.source != "ports":
-        raise ConfigError(
-            f"sensors.source is {cfg.sensors.source!r}: nothing to record; configure "
-            "sensors.ports (source: ports) or give --url (e.g. yostsim://dongle?sensors=10)"
-        )
-    return PortsSource(cfg.sensors, cfg.channels)
+    if cfg.sensors.source == "demo":
+        # The built-in demo performer on the real clock: calibration poses, walk, crouch, point.
+        from imumocap.sensors.demo import DemoSource
+
+        return DemoSource(cfg)
+    from imumocap.sensors.slimevr import hardware_source
+
+    return hardware_source(cfg.sensors, cfg.channels)
 
 
 def _rate_hints(source: Any) -> dict[int, float] | None:
