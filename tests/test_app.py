@@ -263,6 +263,51 @@ def test_whole_session(session, target, tmp_path):
 
 
 @pytest.mark.gl
+def test_whole_session_on_the_demo_performer(target, tmp_path):
+    """The default source: the demo performer holds the poses on the wizard's schedule, then
+    walks, stops, crouches, stands, points and walks again; the app follows all of it."""
+    from imumocap.app import demo_source
+
+    cfg = config_mod.load(None)
+    clock = FakeClock(STEP_S)
+    demo = demo_source(cfg, clock)
+    app = App(cfg, demo, target, clock, record_dir=tmp_path)
+    try:
+        app.frame()
+        assert app.wizard_state.phase is Phase.ATTENTION and app.hud_state.wizard_pose
+        run_until(app, clock, demo.loop_start_s)
+        assert wizard_phases(app.wizard_events) == [
+            "attention", "tpose", "attention_final", "tracking"
+        ]  # fmt: skip
+        sampled = {n: t for k, n, t in app.wizard_events if k == "sample"}
+        for pose, t in demo.calibration_times().items():
+            assert sampled[pose] == pytest.approx(t, abs=STEP_S)
+        app.press("R")
+        rows = []
+        while clock.now_s() < demo.loop_start_s + demo.period_s:
+            app.frame()
+            t = clock.now_s() - STEP_S
+            err = angle_deg(app.pose.q_world_bone, demo.truth_at(t))
+            rows.append((demo.activity_at(t), float(np.median(err)), app.pose.joint("pelvis")))
+        app.press("R")
+        app.frame()
+    finally:
+        app.close()
+    med = np.array([r[1] for r in rows])
+    # Mild suit: per-frame median bone error well under 3 deg everywhere.
+    assert np.percentile(med, 95) < 3.0, np.percentile(med, 95)
+    walk = np.array([r[2] for r in rows if r[0] == "walk"])
+    crouch = np.array([r[2] for r in rows if r[0] == "crouch"])
+    stand_z = float(np.median([r[2][2] for r in rows if r[0] == "point"]))
+    assert np.linalg.norm(walk[-1, :2] - walk[0, :2]) > 2.0  # it walked
+    assert stand_z - crouch[:, 2].min() > 0.15  # the solver lowered the body in the crouch
+    got = read_recording(app.recordings[-1])
+    assert got.complete and len(got.channels()) == 10
+    assert got.duration_s == pytest.approx(demo.period_s, abs=0.3)
+    assert got.events[0][1] == "calibration"
+
+
+@pytest.mark.gl
 def test_keys_camera_help_pause_screenshot_quit(session, target, tmp_path):
     cfg, rec = session.cfg, session.rec
     app, clock, _ = make_app(cfg, rec, target, tmp_path, screenshot_dir=tmp_path / "shots")

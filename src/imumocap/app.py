@@ -595,32 +595,11 @@ class App:
         self.close()
 
 
-def synthetic_performer(
-    config: Config, clock: Callable[[], float], motion: str = "walk", loops: int = 24
-) -> Any:
-    """A looped replay of a simulated suit (mild sensor errors) performing the calibration poses
-    at the default wizard instants and then ``motion``: a stand-in demo source.
-
-    Pumped by the frame loop on ``clock``; every pass starts with the poses again.
-    """
-    from imumocap.eval import pipeline
-    from imumocap.eval.simulate import ErrorModel, simulate
-    from imumocap.sensors.buffer import LatestSampleBuffer
-    from imumocap.sensors.replay import ReplaySource
-
-    truth = pipeline.load_motion(motion, loops)
-    sim = simulate(truth.motion, ErrorModel.mild(), config.calibration, config.channels)
-    buffer = LatestSampleBuffer([config.channels[b] for b in BONES])
-    return ReplaySource(sim.to_recording(config.channels), 1.0, clock, loop=True, buffer=buffer)
-
-
 def demo_source(config: Config, clock: Clock) -> Any:
     """The built-in demo performer (``sensors.source: demo``), pumped on ``clock``."""
-    try:
-        from imumocap.sensors import demo  # type: ignore[attr-defined]
-    except ImportError:
-        return synthetic_performer(config, clock.now_s)
-    return demo.DemoSource(config, clock=clock.now_s)
+    from imumocap.sensors.demo import DemoSource
+
+    return DemoSource(config, clock=clock.now_s)
 
 
 def wizard_phases(events: Iterable[tuple[str, str, float]]) -> list[str]:

@@ -233,12 +233,14 @@ def run(args: argparse.Namespace) -> int:
     times = pipeline.parse_times(args.calibration_times) if args.calibration_times else None
     plan = plan_replay(rec, cfg, clock, args.speed, times)
     if args.headless:
-        target = create_offscreen(width, height, cfg.render.samples)
+        target = create_offscreen(width, height, cfg.render.samples, cfg.render.software_samples)
     else:
         from imumocap.commands.run import open_window
 
-        target = open_window(width, height, vsync=cfg.render.vsync and not args.fast,
-                             samples=cfg.render.samples)  # fmt: skip
+        target = open_window(
+            width, height, vsync=cfg.render.vsync and not args.fast, samples=cfg.render.samples,
+            software_samples=cfg.render.software_samples,
+        )  # fmt: skip
     video = None
     written = 0
     try:

@@ -70,7 +70,13 @@ def _no_display_error(detail: str) -> RenderError:
 
 
 def open_window(
-    width: int, height: int, *, vsync: bool = True, samples: int = 4, fullscreen: bool = False
+    width: int,
+    height: int,
+    *,
+    vsync: bool = True,
+    samples: int = 4,
+    software_samples: int | None = 0,
+    fullscreen: bool = False,
 ) -> Any:
     """A glfw window target, or a one-line :class:`RenderError` naming the headless command.
 
@@ -87,7 +93,10 @@ def open_window(
     from imumocap.render.context import create_window
 
     try:
-        target = create_window(width, height, "imumocap", vsync=vsync, samples=samples)
+        target = create_window(
+            width, height, "imumocap", vsync=vsync, samples=samples,
+            software_samples=software_samples,
+        )  # fmt: skip
     except RenderError:
         raise
     except Exception as e:  # any driver or glfw failure: one line, no traceback
@@ -146,7 +155,7 @@ def run(args: argparse.Namespace) -> int:
     # The window first: without a display nothing else is worth starting.
     target = open_window(
         width, height, vsync=cfg.render.vsync, samples=cfg.render.samples,
-        fullscreen=args.fullscreen,
+        software_samples=cfg.render.software_samples, fullscreen=args.fullscreen,
     )  # fmt: skip
     clock = MonotonicClock()
     source = None
