@@ -579,3 +579,31 @@ def test_option_values_are_checked(key, value):
         CalibrationParams(**{key: value})
     with pytest.raises(ConfigError):
         config.from_mapping(CalibrationParams, {key: value})
+
+
+def test_a_sensor_that_moved_between_the_attention_poses_keeps_the_paper_readings():
+    # The forearm strap slips 20 deg (more than MAX_ATTENTION_MISMATCH_DEG) after the T-pose: its final reading is the right zero and
+    # its first the right swing reference (the paper's choice); averaging would split the slip.
+    from imumocap.calibration.calibrate import attention_mismatch_rad
+
+    rng = np.random.default_rng(SEED)
+    player = make_player(rng)
+    params = CalibrationParams(**ALL_OPTIONS)
+    i = BONE_INDEX["forearm_r"]
+    q_a = player.reading(IDENT)
+    q_t = player.reading(pose_truth(params, "tpose"))
+    slip = quat.from_rotvec([0.0, 0.0, deg(20.0)])
+    player.q_bone_sensor[i] = quat.multiply(slip, player.q_bone_sensor[i])
+    q_f = player.reading(IDENT)
+    mismatch = np.degrees(attention_mismatch_rad(q_a, q_f))
+    assert mismatch[i] == pytest.approx(20.0, abs=1e-6)
+    assert np.delete(mismatch, i).max() < 1e-6
+    cal = calibrate(q_a, q_t, q_f, params)
+    err = tracking_error(player, cal, rng)  # the player now wears the slipped strap
+    assert err.max() < 1e-6, np.degrees(err.max(axis=0))
+    # under the 15 deg threshold (a 12 deg slip) the readings are averaged: the slip is split
+    player.q_bone_sensor[i] = quat.multiply(
+        quat.from_rotvec([0.0, 0.0, deg(-8.0)]), player.q_bone_sensor[i]
+    )
+    cal = calibrate(q_a, q_t, player.reading(IDENT), params)
+    assert np.degrees(tracking_error(player, cal, rng)[:, i].max()) > 3.0

@@ -7,6 +7,7 @@ from imumocap.calibration.averaging import mean_rotation, window_mean
 from imumocap.calibration.calibrate import (
     Calibration,
     CalibrationReport,
+    attention_mismatch_rad,
     calibrate,
     calibration_report,
     heading_drift,
@@ -34,6 +35,7 @@ __all__ = [
     "SmoothingParams",
     "Wizard",
     "WizardState",
+    "attention_mismatch_rad",
     "axis_remap_quat",
     "calibrate",
     "calibration_report",

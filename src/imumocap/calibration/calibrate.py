@@ -64,6 +64,9 @@ PoseName = Literal["tpose", "bow"]
 V0_DOWN: Array = np.array([0.0, 0.0, -1.0])
 Z_UP: Array = np.array([0.0, 0.0, 1.0])
 _TORSO = BONE_INDEX["torso"]
+#: Two attention poses each held within 5 deg differ by at most 10 deg (plus well under a degree
+#: of drift); a bone whose readings differ by more than this moved on the body in between.
+MAX_ATTENTION_MISMATCH_DEG = 15.0
 POSE_TEXT: dict[str, str] = {"tpose": "modified T-pose", "bow": "bow"}
 
 
@@ -406,11 +409,16 @@ def calibrate(
     q_a = _readings(q_attention, "q_attention")
     q_f = _readings(q_attention_final, "q_attention_final")
     # The two attention poses are held independently: their average carries half the variance
-    # of either one's pose error (docs/calibration.md, "Initial offset").
+    # of either one's pose error (docs/calibration.md, "Averaged attention"). A bone whose two
+    # readings differ by more than MAX_ATTENTION_MISMATCH_DEG moved on the body in between (a
+    # slipped strap): it keeps the paper's readings, the final for q0 and the first for swings.
+    moved = attention_mismatch_rad(q_a, q_f) > np.radians(MAX_ATTENTION_MISMATCH_DEG)
     q_mean = mean_rotation(np.stack((q_a, q_f), axis=-2))
-    q0 = q_mean if params.initial_offset == "mean" else q_f  # Eq. 2-3
+    q_mean_f = np.where(moved[:, None], q_f, q_mean)
+    q_mean_a = np.where(moved[:, None], q_a, q_mean)
+    q0 = q_mean_f if params.initial_offset == "mean" else q_f  # Eq. 2-3
     if params.heading_reference == "mean":
-        q_a = q_mean  # the reference of the swings of Eq. 5
+        q_a = q_mean_a  # the reference of the swings of Eq. 5
     sources = report.heading_source
 
     alpha_t, _ = swing_heading(quat.multiply(_readings(q_tpose, "q_tpose"), quat.conjugate(q_a)))
@@ -431,6 +439,19 @@ def calibrate(
     h = quat.about_z(psi)  # Eq. 8: q_cal = h q h*
     imp = np.tile(quat.IDENTITY, (N_BONES, 1)) if q_import is None else q_import
     return Calibration(h, q0, np.asarray(imp, dtype=np.float64), psi, turned, sources)
+
+
+def attention_mismatch_rad(q_attention: ArrayLike, q_attention_final: ArrayLike) -> Array:
+    """Per bone (10,), the angle between its first and final attention readings, radians.
+
+    Both are in the same sensor frame a few seconds apart, so this is the two poses' hold error
+    (up to twice the pose error) plus a little drift; much more means the sensor moved on the
+    body. ``calibrate`` averages the two readings (``initial_offset`` / ``heading_reference``
+    ``mean``) only for bones where this is at most :data:`MAX_ATTENTION_MISMATCH_DEG` (15).
+    """
+    q_a = _readings(q_attention, "q_attention")
+    q_f = _readings(q_attention_final, "q_attention_final")
+    return quat.angle_between(q_a, q_f)
 
 
 def heading_drift(cal: Calibration, q_attention: ArrayLike) -> Array:
