@@ -289,3 +289,22 @@ def test_run_window_screenshot_under_xvfb(tmp_path):
     assert got.complete and len(got.channels()) == 10 and len(got) > 10
     # Recorded from the first frame: the wizard's first phase is in it.
     assert ("phase", "attention") in [(k, d.get("name")) for _t, k, d in got.events]
+
+
+def test_open_source_names(cfg, rec_path):
+    from imumocap.clock import MonotonicClock
+    from imumocap.commands.run import open_source
+    from imumocap.errors import ConfigError
+    from imumocap.sensors.demo import DemoSource
+    from imumocap.sensors.replay import ReplaySource
+
+    demo, extra = open_source("demo", cfg, MonotonicClock())
+    assert isinstance(demo, DemoSource) and extra == {}
+    with pytest.raises(ConfigError, match="no ports configured"):
+        open_source("ports", cfg, MonotonicClock())
+    with pytest.raises(ImuMocapError, match="not demo, ports or slimevr"):
+        open_source("no-such-file.imurec", cfg, MonotonicClock())
+    rec, extra = open_source(str(rec_path), cfg, MonotonicClock())
+    assert isinstance(rec, ReplaySource)
+    assert extra["start_wizard"] is False and len(extra["schedule"]) == 1
+    rec.stop()

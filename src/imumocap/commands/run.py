@@ -12,6 +12,7 @@ On a machine without a display it says so in one line and names the headless com
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import sys
 from pathlib import Path
@@ -33,8 +34,8 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg,
     p.add_argument("--config", metavar="FILE", help="configuration file")
     p.add_argument(
         "--source",
-        metavar="demo|ports|REC",
-        help="demo performer, the configured ports, or a recording to play live "
+        metavar="demo|ports|slimevr|REC",
+        help="demo performer, the configured ports, SlimeVR trackers, or a recording to play live "
         "(default: sensors.source)",
     )
     p.add_argument("--fullscreen", action="store_true", help="full screen on the main monitor")
@@ -114,20 +115,22 @@ def open_window(
 def open_source(spec: str, cfg: config_mod.Config, clock: Any) -> tuple[Any, dict[str, Any]]:
     """The sample source named by ``--source`` and the App keyword arguments it needs.
 
-    ``demo``: the demo performer; ``ports``: the configured ports (started here); anything else
-    is a recording file, played live through :func:`~imumocap.commands.replay.plan_replay`.
+    ``demo``: the demo performer; ``ports``: the configured ports (plus SlimeVR trackers when
+    ``sensors.slimevr.enabled``), ``slimevr``: SlimeVR trackers only (both started here);
+    anything else is a recording file, played live through :func:`~imumocap.commands.replay.plan_replay`.
     """
     from imumocap.app import demo_source
 
     if spec == "demo":
         return demo_source(cfg, clock), {}
-    if spec == "ports":
-        from imumocap.sensors.source import PortsSource
+    if spec in ("ports", "slimevr"):
+        from imumocap.sensors.slimevr import hardware_source
 
-        return PortsSource(cfg.sensors, cfg.channels).start(), {"pump_source": False}
+        params = dataclasses.replace(cfg.sensors, source=spec)  # type: ignore[arg-type]
+        return hardware_source(params, cfg.channels).start(), {"pump_source": False}
     path = Path(spec)
     if not path.exists():
-        raise ImuMocapError(f"--source {spec}: not demo, not ports, and no such recording")
+        raise ImuMocapError(f"--source {spec}: not demo, ports or slimevr, and no such recording")
     from imumocap.commands.replay import plan_replay
     from imumocap.eval import pipeline
 
