@@ -33,6 +33,12 @@ its ``gamma`` equal to our ``psi``, Eq. 1 aside). Eq. 2-3 remove the final atten
 facing frame. Eq. 4 appends the imported model's bone offset: ``q_world_bone = q1 q_import``
 (identity for built-in meshes; the paper writes ``q_t`` for this offset, a typo).
 
+Options beyond the paper (defaults are the paper's; docs/calibration.md, "Imperfect poses"):
+``initial_offset: mean`` takes ``q0`` as the rotation average of the first and final attention
+readings and ``heading_reference: mean`` measures the swings from it (two independently held
+poses: half the variance of one pose's error); ``heading_pose: largest_swing`` takes each bone's
+heading from the pose it turns most in (with the bow: the torso's 30 deg bow, not its 15 deg lean).
+
 The pelvis hardly turns between attention and T-pose (paper IV.D), so by default it takes the
 torso's ``h``: right when both sensors share a reference heading (magnetometer, or started aligned),
 wrong for independent magnetometer-free sensors. The optional bow (``use_bow``) tilts pelvis and
