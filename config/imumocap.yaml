@@ -38,9 +38,9 @@ calibration:
   use_bow: false            # add a forward bow so the pelvis gets its own heading
   min_rotation_deg: 10.0    # a bone that turned less than this between poses is named and the
                             # pose repeated; also the least intended swing a bone calibrates from
-  initial_offset: final     # q0 of Eq. 2-3: final (paper) | mean (of both attention readings)
-  heading_reference: first  # swings of Eq. 5 from: first attention (paper) | mean (of both)
-  heading_pose: tpose_first # with use_bow: tpose_first | largest_swing (torso from the bow)
+  initial_offset: mean      # q0 of Eq. 2-3: mean of both attention readings | final (paper)
+  heading_reference: mean   # swings of Eq. 5 from: mean of both attention readings | first (paper)
+  heading_pose: largest_swing # with use_bow: largest_swing (torso from the bow) | tpose_first
   sample_window_s: 0.0      # average each pose over the countdown's last seconds (0 = one reading)
   # Each bone's intended rotation from attention into the modified T-pose, as a rotation vector
   # in the world frame (X right, Y toward the screen, Z up), degrees. Each bone's heading sign

@@ -406,6 +406,14 @@ def true_psi(player):
     return -2.0 * np.arctan2(g[..., 3], g[..., 0])
 
 
+#: The paper's choices for the options whose defaults improve on it.
+PAPER_OPTIONS = {
+    "initial_offset": "final",
+    "heading_reference": "first",
+    "heading_pose": "tpose_first",
+}
+
+
 @pytest.mark.parametrize("seed", range(4))
 def test_options_change_nothing_when_the_poses_are_held_perfectly(seed):
     rng = np.random.default_rng(SEED + seed)
@@ -427,7 +435,9 @@ def test_mean_attention_cancels_opposite_attention_errors():
     e = quat.from_rotvec(quat.to_rotvec(e) / np.linalg.norm(quat.to_rotvec(e), axis=-1)[:, None]
                          * deg(4.0))  # fmt: skip
     errors = {"attention": e, "attention_final": quat.conjugate(e), "tpose": IDENT, "bow": IDENT}
-    params = CalibrationParams(use_bow=True)
+    params = CalibrationParams(
+        use_bow=True, initial_offset="final", heading_reference="first", heading_pose="tpose_first"
+    )
     readings = imperfect_readings(player, params, errors)
     test_rng = np.random.default_rng(SEED + 1)
     paper = tracking_error(player, calibrate_from(readings, params), test_rng)
@@ -481,7 +491,7 @@ def heading_error_deg(params, n_players=600, seed=SEED):
 
 def test_heading_error_per_bone_from_imperfect_poses():
     # The figures of docs/calibration.md ("Imperfect poses"), 600 players x 2 sides each.
-    paper = heading_error_deg(CalibrationParams(use_bow=True))
+    paper = heading_error_deg(CalibrationParams(use_bow=True, **PAPER_OPTIONS))
     legs = np.mean([paper[BONE_INDEX[b]] for b in ("thigh_l", "thigh_r", "shin_l", "shin_r")])
     arms = np.mean([paper[BONE_INDEX[b]] for b in ("upper_arm_l", "upper_arm_r", "forearm_l",
                                                     "forearm_r")])  # fmt: skip
@@ -490,12 +500,16 @@ def test_heading_error_per_bone_from_imperfect_poses():
     assert paper[BONE_INDEX["torso"]] == pytest.approx(7.2, abs=0.7)  # lean 15 deg
     assert paper[BONE_INDEX["pelvis"]] == pytest.approx(3.7, abs=0.4)  # bow 30 deg
     # the torso from the bow: as good as the pelvis, about half its T-pose error
-    best = heading_error_deg(CalibrationParams(use_bow=True, heading_pose="largest_swing"))
+    best = heading_error_deg(
+        CalibrationParams(use_bow=True, **{**PAPER_OPTIONS, "heading_pose": "largest_swing"})
+    )
     assert best[BONE_INDEX["torso"]] == pytest.approx(3.7, abs=0.4)
     np.testing.assert_allclose(np.delete(best, BONE_INDEX["torso"]),
                                np.delete(paper, BONE_INDEX["torso"]), atol=1e-9)  # fmt: skip
     # measuring the swings from the mean attention: every bone about 13 % better
-    ref = heading_error_deg(CalibrationParams(use_bow=True, heading_reference="mean"))
+    ref = heading_error_deg(
+        CalibrationParams(use_bow=True, **{**PAPER_OPTIONS, "heading_reference": "mean"})
+    )
     assert np.all(ref / paper < 0.93) and np.all(ref / paper > 0.8), ref / paper
 
 

@@ -322,7 +322,7 @@ def test_window_sample_is_the_mean_of_the_last_window_readings():
 
     rng = np.random.default_rng(SEED)
     player = make_player(rng)
-    params = CalibrationParams(sample_window_s=0.5)
+    params = CalibrationParams(sample_window_s=0.5, initial_offset="final")
     wiz = Wizard(params)
     wiz.start(0.0)
     log = []
@@ -365,7 +365,7 @@ def test_window_uses_only_valid_readings_and_a_replay_matches():
 
     rng = np.random.default_rng(SEED)
     player = make_player(rng)
-    params = CalibrationParams(sample_window_s=0.5)
+    params = CalibrationParams(sample_window_s=0.5, initial_offset="final")
     i = BONE_INDEX["forearm_l"]
 
     def flaky(t):  # the forearm drops out for the first half of every window

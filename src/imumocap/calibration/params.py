@@ -53,17 +53,17 @@ class CalibrationParams:
     #: ``mean`` = the rotation average of the first and final attention readings, per bone. The
     #: two attention poses are held independently, so ``mean`` halves the variance of the pose
     #: error every bone keeps for the whole session (docs/calibration.md, "Initial offset").
-    initial_offset: Literal["final", "mean"] = "final"
+    initial_offset: Literal["final", "mean"] = "mean"
     #: Attention reading the swings of Eq. 5-7 are measured from: ``first`` = the first attention
     #: pose (paper IV.E); ``mean`` = the same average of both attention readings as
     #: ``initial_offset: mean`` (the attention pose's error tilts every measured swing axis).
-    heading_reference: Literal["first", "mean"] = "first"
+    heading_reference: Literal["first", "mean"] = "mean"
     #: Which pose a bone takes its heading from when several turn it enough: ``tpose_first``
     #: (the T-pose whenever the bone turns in it; the bow only for bones that do not, i.e. the
     #: pelvis); ``largest_swing`` (the pose it is meant to turn most in: the heading error is
     #: about ``asin(sin(out of plane) / sin(swing))``, so the torso's 30 deg bow beats its 15 deg
     #: lean). Identical unless ``use_bow``.
-    heading_pose: Literal["tpose_first", "largest_swing"] = "tpose_first"
+    heading_pose: Literal["tpose_first", "largest_swing"] = "largest_swing"
     #: Each pose's reading is the average of the readings in the last ``sample_window_s`` seconds
     #: of its countdown (0 = the single reading at the end of the countdown, as in the paper).
     sample_window_s: float = field(default=0.0, metadata={"min": 0.0, "max": 10.0, "unit": "s"})
