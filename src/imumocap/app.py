@@ -10,16 +10,22 @@ One frame (:meth:`App.frame`) is, always in this order:
 1. **Input and commands**: drain the window's events (plus any posted with :meth:`App.post`),
    turn keys into commands (C full recalibration, Y heading-only, V camera, R record, P pause,
    H help, Esc quit, F12/S screenshot; mouse drag orbits, the wheel zooms), start scheduled
-   wizard runs that are due (replay).
+   wizard runs that are due (replay). Starting the wizard with C or Y on a source that has
+   ``perform_calibration(now_s, heading_only)`` (the demo performer) makes it hold the poses.
 2. **Sensor snapshot**: a pump-driven source (demo performer, replay) publishes what is due by
    the clock; then one lock-free ``buffer.snapshot()``. The loop never waits on a sensor; a
    channel whose newest sample is older than ``sensors.stale_after_s`` is flagged stale.
 3. **Pose**: optional per-bone device axis remap, the wizard's update, ``Calibration.apply``
    (Eq. 8, 2-4), smoothing and the solver (Eq. 9-10). A bone whose channel is missing or stale
-   keeps its last rotation, so one silent sensor freezes one limb, not the avatar.
-4. **Game step** (Eq. 11-13), only while tracking and not paused.
-5. **Render**: the avatar, room, game and HUD (wizard, sensors, fps and frame time, score).
-6. **Present**: a window swaps buffers (and waits for vsync); an off-screen target keeps the
+   keeps its last rotation, so one silent sensor freezes one limb, not the avatar. While
+   paused the pose freezes and the wizard's countdown stands still (the wizard runs on the app
+   clock minus the time spent paused).
+4. **Outputs**: every callable in :attr:`App.outputs` gets ``(pose, t_s)``, ``t_s`` seconds since
+   the first frame (e.g. ``VMCSender(app.skeleton, host, port).send``).
+5. **Game step** (Eq. 11-13), only while tracking and not paused.
+6. **Render**: the avatar, room, game and HUD (wizard, sensors, fps and frame time, score, and
+   the newest of :attr:`App.messages` as a notice for ``NOTICE_S`` seconds).
+7. **Present**: a window swaps buffers (and waits for vsync); an off-screen target keeps the
    resolved image for ``read_pixels`` / ``save_png``. Then the clock ticks.
 """
 
@@ -76,6 +82,8 @@ HUD_REFRESH_S = 0.5
 MAX_GAME_STEP_S = 0.25
 #: Weight of the newest frame in the fps and frame-time moving averages.
 EMA_WEIGHT = 0.1
+#: Seconds the newest message stays on the HUD as a notice.
+NOTICE_S = 4.0
 
 _IDENTITY_BONES = np.tile(np.array([1.0, 0.0, 0.0, 0.0]), (N_BONES, 1))
 
@@ -144,6 +152,16 @@ class App:
         Initial camera mode (default ``config.render.camera``).
     game_seed : int
         Seed of the game's random generator.
+
+    Attributes
+    ----------
+    outputs : list of callable ``(pose, t_s) -> Any``
+        Called every frame right after the pose stage with the solved :class:`Pose` and the
+        seconds since the first frame (streaming, e.g. ``VMCSender(app.skeleton, h, p).send``).
+        Append to it before running frames; the caller closes what it opened.
+    messages : list of str
+        Messages for the user, newest last (the command line prints them; the HUD shows the
+        newest as a notice for :data:`NOTICE_S` seconds).
     """
 
     def __init__(
@@ -215,6 +233,13 @@ class App:
         self.recordings: list[Path] = []
         #: Messages for the user (printed by the command line; newest last).
         self.messages: list[str] = []
+        #: Called with ``(pose, t_s)`` after the pose stage of every frame.
+        self.outputs: list[Callable[[Pose, float], Any]] = []
+        self._notice = ""
+        self._notice_until_s = -math.inf
+        self._messages_seen = 0
+        #: Seconds spent paused so far: the wizard runs on ``now_s - _paused_s``.
+        self._paused_s = 0.0
         self.recorder: Any = None
         self._remove_listener: Callable[[], None] | None = None
 
@@ -284,16 +309,18 @@ class App:
         return n
 
     def frame(self) -> None:
-        """One iteration of the loop, stages 1-6 in the module docstring's order."""
+        """One iteration of the loop, stages 1-7 in the module docstring's order."""
         perf = time.perf_counter
         t_start = perf()
         now_s = self.clock.now_s()
         now_ns = self.clock.now_ns()
+        dt_s = 0.0 if self._t_prev_s is None else max(0.0, now_s - self._t_prev_s)
         if self._t0_s is None:
             self._t0_s = now_s
             if self._start_wizard:
-                self.wizard.start(now_s)
-        dt_s = 0.0 if self._t_prev_s is None else max(0.0, now_s - self._t_prev_s)
+                self._begin_wizard(now_s, heading_only=False)
+        elif self.paused:
+            self._paused_s += dt_s
         stage = self.stats.stage_s
 
         self._stage_input(now_s)  # 1
@@ -302,16 +329,18 @@ class App:
         t2 = perf()
         self._stage_pose(now_s)  # 3
         t3 = perf()
-        self._stage_game(dt_s)  # 4
+        self._stage_outputs(now_s)  # 4
         t4 = perf()
-        self._stage_render(now_s, dt_s)  # 5
+        self._stage_game(dt_s)  # 5
         t5 = perf()
-        self._stage_present()  # 6
+        self._stage_render(now_s, dt_s)  # 6
         t6 = perf()
+        self._stage_present()  # 7
+        t7 = perf()
 
-        stage.update(input=t1 - t_start, snapshot=t2 - t1, pose=t3 - t2, game=t4 - t3,
-                     render=t5 - t4, present=t6 - t5)  # fmt: skip
-        work = t6 - t_start
+        stage.update(input=t1 - t_start, snapshot=t2 - t1, pose=t3 - t2, outputs=t4 - t3,
+                     game=t5 - t4, render=t6 - t5, present=t7 - t6)  # fmt: skip
+        work = t7 - t_start
         self.stats.work_s.append(work)
         self.stats.frames += 1
         ms = 1e3 * work
@@ -357,16 +386,32 @@ class App:
             self.rig.mode = "orbit"
             self.rig.orbit.scroll(ev.dy)
 
+    @property
+    def wizard_time_s(self) -> float:
+        """The wizard's clock: the app clock minus the time spent paused (P stops countdowns)."""
+        return self.clock.now_s() - self._paused_s
+
+    def _begin_wizard(self, now_s: float, heading_only: bool) -> None:
+        """Start a wizard run now; a source that can (the demo performer) performs its poses."""
+        t_wiz = now_s - self._paused_s
+        if heading_only:
+            self.wizard.start_heading_only(t_wiz)
+        else:
+            self.wizard.start(t_wiz)
+        perform = getattr(self.source, "perform_calibration", None)
+        if callable(perform):
+            perform(now_s, heading_only=heading_only)
+
     def _run_command(self, name: str, now_s: float) -> None:
         if name == "recalibrate":
-            self.wizard.start(now_s)
+            self._begin_wizard(now_s, heading_only=False)
         elif name == "recalibrate_heading":
             if self.wizard.calibration is None:
                 # Nothing to re-align yet: run the whole wizard instead.
-                self.messages.append("no calibration yet: running the full calibration")
-                self.wizard.start(now_s)
+                self.messages.append("no calibration yet: full calibration")
+                self._begin_wizard(now_s, heading_only=False)
             else:
-                self.wizard.start_heading_only(now_s)
+                self._begin_wizard(now_s, heading_only=True)
         elif name == "camera":
             self.rig.cycle()
         elif name == "record":
@@ -376,6 +421,7 @@ class App:
                 self.stop_recording()
         elif name == "pause":
             self.paused = not self.paused
+            self.messages.append("paused" if self.paused else "resumed")
         elif name == "help":
             self.help_visible = not self.help_visible
         elif name == "quit":
@@ -385,14 +431,16 @@ class App:
 
     def _start_run(self, run: ScheduledRun, now_s: float) -> None:
         assert self._t0_s is not None
-        times = [self._t0_s + t for t in run.sample_times_s]
+        # Recorded instants on the wizard's clock (the same as the app's until P is pressed).
+        t_wiz = now_s - self._paused_s
+        times = [self._t0_s + t - self._paused_s for t in run.sample_times_s]
         if run.kind == "heading":
             if self.wizard.calibration is None:
                 self.messages.append("recorded heading-only recalibration skipped: not calibrated")
                 return
-            self.wizard.start_heading_only(now_s, times[0] if times else None)
+            self.wizard.start_heading_only(t_wiz, times[0] if times else None)
         else:
-            self.wizard.start(now_s, times)
+            self.wizard.start(t_wiz, times)
 
     # -- stage 2: snapshot -----------------------------------------------------------------------
 
@@ -414,6 +462,11 @@ class App:
             valid[i] = age_ns <= self._stale_after_ns
         was_stale = self.stale
         stale = ~valid
+        # A sensor that had been sending and stops: say which (not those never heard from).
+        silent = [BONES[k] for k in np.flatnonzero(stale & ~was_stale & np.isfinite(ages))]
+        if silent:
+            what = "sensor" if len(silent) == 1 else "sensors"
+            self.messages.append(f"{what} {', '.join(silent)} silent")
         if self.recorder is not None:
             for k in np.flatnonzero(stale != was_stale).tolist():
                 kind = "disconnect" if stale[k] else "reconnect"
@@ -431,8 +484,11 @@ class App:
             for i, r in enumerate(self._remaps):
                 if r is not None:
                     q_ref[i] = r.apply(q_ref[i])
-        self.wizard_state = self.wizard.update(now_s, q_ref, self.valid)
-        for ev in self.wizard.pop_events():
+        paused_s = self._paused_s
+        if not self.paused:  # paused: the countdown stands still and nothing is sampled
+            self.wizard_state = self.wizard.update(now_s - paused_s, q_ref, self.valid)
+        for kind, name, t_wiz in self.wizard.pop_events():
+            ev = (kind, name, t_wiz + paused_s)  # back on the app clock
             self.wizard_events.append(ev)
             if self.recorder is not None:
                 self.recorder.add_wizard_event(ev)
@@ -455,7 +511,17 @@ class App:
         q_smooth = self.smoother.update(now_s, q_world_bone)
         self.pose = self.solver.step(q_smooth)  # Eq. 9-10
 
-    # -- stage 4: game ---------------------------------------------------------------------------
+    # -- stage 4: outputs ------------------------------------------------------------------------
+
+    def _stage_outputs(self, now_s: float) -> None:
+        if not self.outputs:
+            return
+        assert self._t0_s is not None
+        t_s = now_s - self._t0_s
+        for out in self.outputs:
+            out(self.pose, t_s)
+
+    # -- stage 5: game ---------------------------------------------------------------------------
 
     def _stage_game(self, dt_s: float) -> None:
         if self.paused or not self.wizard_state.tracking or self._calibration is None:
@@ -465,7 +531,16 @@ class App:
         self.game_state = self.game.step(self._game_t_s, self.pose)
         self.game.pop_events()
 
-    # -- stage 5: render -------------------------------------------------------------------------
+    # -- stage 6: render -------------------------------------------------------------------------
+
+    def _current_notice(self, now_s: float) -> str:
+        if len(self.messages) > self._messages_seen:
+            self._messages_seen = len(self.messages)
+            self._notice = self.messages[-1]
+            self._notice_until_s = now_s + NOTICE_S
+        if now_s >= self._notice_until_s:
+            self._notice = ""
+        return self._notice
 
     def _build_hud(self, now_s: float) -> HudState:
         refresh = now_s - self._hud_refresh_s >= HUD_REFRESH_S
@@ -496,6 +571,7 @@ class App:
             recording=self.recorder is not None,
             paused=self.paused,
             camera=self.rig.mode,
+            notice=self._current_notice(now_s),
         )
 
     def _stage_render(self, now_s: float, dt_s: float) -> None:
@@ -506,7 +582,7 @@ class App:
         game_view = self.game_state if tracking else None
         self.renderer.draw(pose, camera, game_view=game_view, hud_state=self.hud_state)
 
-    # -- stage 6: present ------------------------------------------------------------------------
+    # -- stage 7: present ------------------------------------------------------------------------
 
     def _stage_present(self) -> None:
         while self._screenshot_due:
@@ -515,7 +591,7 @@ class App:
                 folder = self.screenshot_dir or self.record_dir
                 path = timestamped_path(folder, "imumocap", ".png")
             self.screenshots.append(self.target.save_png(path))
-            self.messages.append(f"screenshot {path}")
+            self.messages.append(f"screenshot saved to {path}")
         swap = getattr(self.target, "swap_buffers", None)
         if swap is not None:
             swap()
@@ -611,6 +687,7 @@ __all__ = [
     "CAMERA_MODES",
     "COMMANDS",
     "KEY_COMMANDS",
+    "NOTICE_S",
     "App",
     "FrameStats",
     "Phase",

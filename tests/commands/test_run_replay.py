@@ -308,3 +308,97 @@ def test_open_source_names(cfg, rec_path):
     assert isinstance(rec, ReplaySource)
     assert extra["start_wizard"] is False and len(extra["schedule"]) == 1
     rec.stop()
+
+
+# --- outputs and sources -------------------------------------------------------------------------
+
+
+def test_parse_host_port():
+    from imumocap.commands.run import parse_host_port
+
+    assert parse_host_port("127.0.0.1:39539") == ("127.0.0.1", 39539)
+    assert parse_host_port("[::1]:9000") == ("::1", 9000)
+    for bad in ("127.0.0.1", ":39539", "host:0", "host:70000", "host:x"):
+        with pytest.raises(ImuMocapError, match="HOST:PORT"):
+            parse_host_port(bad)
+
+
+@pytest.mark.gl
+def test_replay_vmc_streams_bone_positions(gl, rec_path, capsys):
+    import threading
+
+    from pythonosc.dispatcher import Dispatcher
+    from pythonosc.osc_server import ThreadingOSCUDPServer
+
+    got: list[tuple[str, tuple]] = []
+    lock = threading.Lock()
+
+    def on_bone(address, *args):
+        with lock:
+            got.append((address, args))
+
+    disp = Dispatcher()
+    disp.map("/VMC/Ext/Bone/Pos", on_bone)
+    server = ThreadingOSCUDPServer(("127.0.0.1", 0), disp)
+    port = server.server_address[1]
+    thread = threading.Thread(target=server.serve_forever, daemon=True)
+    thread.start()
+    try:
+        argv = ["replay", str(rec_path), "--headless", "--max-frames", "30", "--fps", "10",
+                "--width", str(W), "--height", str(H), "--vmc", f"127.0.0.1:{port}"]  # fmt: skip
+        assert cli.main(argv) == 0
+        assert "30 VMC frames to 127.0.0.1:" in capsys.readouterr().out
+        import time
+
+        deadline = time.monotonic() + 5.0
+        while time.monotonic() < deadline:
+            with lock:
+                names = {a[0] for _addr, a in got}
+            if len(got) >= 30 * 10 and "Hips" in names:
+                break
+            time.sleep(0.05)
+    finally:
+        server.shutdown()
+        server.server_close()
+        thread.join(5.0)
+    with lock:
+        bones = [args for _addr, args in got]
+    # One bundle per frame with the body's bones: name, position (3), rotation (4).
+    assert len(bones) >= 30 * 10
+    assert {"Hips", "Spine", "LeftUpperLeg", "RightLowerArm"} <= {b[0] for b in bones}
+    assert all(len(b) == 8 and all(np.isfinite(b[1:])) for b in bones)
+
+
+def test_bad_vmc_address_is_one_line(rec_path, capsys):
+    assert cli.main(["replay", str(rec_path), "--headless", "--vmc", "nowhere"]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--vmc" in err[0]
+
+
+def test_open_source_slimevr_binds_and_stops(cfg):
+    import dataclasses
+
+    from imumocap.clock import MonotonicClock
+    from imumocap.commands.run import open_source
+    from imumocap.sensors.slimevr import SlimeVRSource
+
+    slime = dataclasses.replace(cfg.sensors.slimevr, host="127.0.0.1", port=0)
+    local = dataclasses.replace(cfg, sensors=dataclasses.replace(cfg.sensors, slimevr=slime))
+    source, extra = open_source("slimevr", local, MonotonicClock())
+    try:
+        assert isinstance(source, SlimeVRSource) and extra == {"pump_source": False}
+        host, port = source.address
+        assert host == "127.0.0.1" and port > 0
+        assert source.status()[0].state == "listening"
+        assert list(source.buffer.channels) == [cfg.channels[b] for b in cfg.channels]
+    finally:
+        source.stop()
+    assert source.status()[0].state == "stopped"
+    # Stopped means the port is free again.
+    import socket
+
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        s.bind((host, port))
+    finally:
+        s.close()

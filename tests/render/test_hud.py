@@ -134,3 +134,53 @@ def test_wizard_fields_from_a_wizard_state_like_object():
     assert s.wizard_pose == "attention" and s.seconds_left == 3.2 and s.fps == 60.0
     WS.pose = None
     assert HudState(**HudState.wizard_fields(WS())).seconds_left is None
+
+
+def test_help_lists_screenshot_and_mouse():
+    keys = dict(hud.HELP_KEYS)
+    assert keys["F12/S"] == "screenshot" and keys["drag/wheel"] == "orbit / zoom"
+    texts = [t for t, _, _ in hud.help_lines()]
+    assert any(t.startswith("drag/wheel") for t in texts)
+
+
+def test_long_notice_wraps_to_three_lines():
+    long = "screenshot saved to " + "/very/long/folder" * 20 + "/imumocap.png"
+    lines = hud.notice_lines(long, hud.font(12), 200)
+    assert 1 <= len(lines) <= 3 and lines[-1][0].endswith("\u2026") is (len(lines) == 3)
+
+
+@pytest.mark.gl
+def test_notice_is_drawn_bottom_centre_and_cached(gl_target, skeleton, poses):
+    from dataclasses import replace
+
+    size = (640, 360)
+    target = gl_target(*size, samples=0)
+    r = Renderer(target, skeleton, RenderParams())
+    base = replace(FULL, help_visible=False)
+    r.draw(poses["attention"], GOLDEN_CAMERA, hud_state=base)
+    plain = target.read_pixels()
+    n0 = r.hud.rasterised
+    noticed = replace(base, notice="recording to imumocap-20261212-2130.imurec")
+    r.draw(poses["attention"], GOLDEN_CAMERA, hud_state=noticed)
+    with_notice = target.read_pixels()
+    assert r.hud.rasterised == n0 + 1  # only the notice panel
+    name, _key, _make, place = next(p for p in r.hud.panels(noticed, size) if p[0] == "notice")
+    _, (w, h) = r.hud._cache[name][1:]
+    x, y = place(w, h)
+    # Bottom centre, below the middle of the screen, clear of the sensor panel on the left.
+    assert abs((x + w / 2) - size[0] / 2) <= 1 and y > size[1] / 2
+    changed = np.any(plain != with_notice, axis=-1)
+    assert changed[y : y + h, x : x + w].mean() > 0.3
+    outside = changed.copy()
+    outside[y : y + h, x : x + w] = False
+    assert not outside.any()
+    # The same notice again: cached; a different one: one more raster; none: gone.
+    r.draw(poses["attention"], GOLDEN_CAMERA, hud_state=noticed)
+    assert r.hud.rasterised == n0 + 1
+    r.draw(
+        poses["attention"], GOLDEN_CAMERA, hud_state=replace(base, notice="sensor forearm_r silent")
+    )
+    assert r.hud.rasterised == n0 + 2
+    r.draw(poses["attention"], GOLDEN_CAMERA, hud_state=base)
+    np.testing.assert_array_equal(target.read_pixels(), plain)
+    r.release()

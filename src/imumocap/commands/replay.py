@@ -10,7 +10,7 @@ Headless (``--headless``) renders off-screen, frame by frame on a fake clock at 
 fast as the machine renders, whatever the recording's pace) and writes every ``--every``-th frame
 as a PNG into ``--frames DIR`` and/or an MP4 with ``--video`` (needs the imageio-ffmpeg package).
 In a window the replay plays in real time (``--speed`` scales it); ``--fast`` steps it frame by
-frame like headless.
+frame like headless. ``--vmc HOST:PORT`` streams the solved poses to a VMC receiver as they play.
 """
 
 from __future__ import annotations
@@ -70,6 +70,9 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg,
         "first sample",
     )
     p.add_argument("--max-frames", type=int, metavar="N", help="stop after N frames")
+    from imumocap.commands.run import add_vmc_argument
+
+    add_vmc_argument(p)
     p.add_argument("--quiet", action="store_true", help="no summary line")
     p.set_defaults(func=run)
 
@@ -210,6 +213,10 @@ def _check_args(args: argparse.Namespace) -> None:
             raise ImuMocapError(f"--{name} must be within 16-8192 px, got {v}")
     if args.max_frames is not None and args.max_frames < 1:
         raise ImuMocapError(f"--max-frames must be 1 or more, got {args.max_frames}")
+    if getattr(args, "vmc", None):
+        from imumocap.commands.run import parse_host_port
+
+        parse_host_port(args.vmc)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -242,6 +249,7 @@ def run(args: argparse.Namespace) -> int:
             software_samples=cfg.render.software_samples,
         )  # fmt: skip
     video = None
+    vmc = None
     written = 0
     try:
         if args.video:
@@ -256,9 +264,12 @@ def run(args: argparse.Namespace) -> int:
             start_wizard=False,
             camera=args.camera,
         )
+        from imumocap.commands.run import attach_vmc
+
         tail = TAIL_FRAMES
         n = 0
         with app:
+            vmc = attach_vmc(app, getattr(args, "vmc", None))
             while app.running and (args.max_frames is None or n < args.max_frames):
                 app.frame()
                 if n % args.every == 0:
@@ -278,6 +289,8 @@ def run(args: argparse.Namespace) -> int:
                 print(msg, file=sys.stderr)
             calibrated = app.calibration is not None
     finally:
+        if vmc is not None:
+            vmc.close()
         if video is not None:
             video.close()
         target.release()
@@ -290,5 +303,7 @@ def run(args: argparse.Namespace) -> int:
             parts.append(f"{written} PNG frames in {frames_dir}")
         if video is not None:
             parts.append(f"{video.frames} video frames in {video.path}")
+        if vmc is not None:
+            parts.append(f"{vmc.frames} VMC frames to {args.vmc}")
         print("; ".join(parts))
     return 0

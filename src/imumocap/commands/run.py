@@ -4,7 +4,8 @@ Opens a window on the configured source (by default the built-in demo performer,
 no hardware), runs the calibration wizard (attention, modified T-pose, attention, 4 s countdowns)
 and then tracks: the avatar walks and the laser-target game starts. Keys: C recalibrate, Y
 heading-only recalibration, V camera, R record, P pause, H help, F12/S screenshot, Esc quit; drag
-with the left mouse button to orbit, scroll to zoom.
+with the left mouse button to orbit, scroll to zoom. ``--vmc HOST:PORT`` streams every solved
+pose to a VMC receiver (VSeeFace, VMC-protocol tools; OSC over UDP, docs/protocols.md).
 
 On a machine without a display it says so in one line and names the headless command.
 """
@@ -55,6 +56,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg,
         "--frames", type=int, default=SCREENSHOT_FRAMES, metavar="N", help=argparse.SUPPRESS
     )
     p.add_argument("--record", metavar="OUT", help="record the whole session to OUT (.imurec)")
+    add_vmc_argument(p)
     p.add_argument(
         "--record-dir",
         metavar="DIR",
@@ -62,6 +64,37 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg,
         help="folder for recordings and screenshots started with R / F12 (default: here)",
     )
     p.set_defaults(func=run)
+
+
+def add_vmc_argument(p: argparse.ArgumentParser) -> None:
+    """The ``--vmc HOST:PORT`` option (run and replay)."""
+    p.add_argument(
+        "--vmc",
+        metavar="HOST:PORT",
+        help="send every solved pose to a VMC receiver, e.g. 127.0.0.1:39539 (OSC over UDP)",
+    )
+
+
+def parse_host_port(text: str, option: str = "--vmc") -> tuple[str, int]:
+    """``"HOST:PORT"`` (``[v6]:PORT`` for IPv6) -> ``(host, port)``; one-line error otherwise."""
+    host, sep, port_text = text.strip().rpartition(":")
+    host = host.strip("[]")
+    if not sep or not host or not port_text.isdigit() or not 1 <= int(port_text) <= 65535:
+        raise ImuMocapError(f"{option} {text!r}: expected HOST:PORT with a port of 1-65535")
+    return host, int(port_text)
+
+
+def attach_vmc(app: Any, spec: str | None) -> Any:
+    """Append a :class:`~imumocap.io.vmc.VMCSender` for ``spec`` to ``app.outputs``; returns it
+    (None without ``spec``). The caller closes it."""
+    if not spec:
+        return None
+    from imumocap.io.vmc import VMCSender
+
+    host, port = parse_host_port(spec)
+    sender = VMCSender(app.skeleton, host, port)
+    app.outputs.append(sender.send)
+    return sender
 
 
 def _no_display_error(detail: str) -> RenderError:
@@ -79,37 +112,22 @@ def open_window(
     software_samples: int | None = 0,
     fullscreen: bool = False,
 ) -> Any:
-    """A glfw window target, or a one-line :class:`RenderError` naming the headless command.
-
-    GLFW's own error reporting is silenced first, so a failed display connection becomes our one
-    line instead of a warning with a stack.
-    """
+    """A window target (:func:`~imumocap.render.context.create_window`), or a one-line
+    :class:`RenderError` naming the headless command (GLFW's own error printing is off there, so
+    a failed display connection is our one line, not a warning with a stack)."""
     if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
         raise _no_display_error("no display (neither DISPLAY nor WAYLAND_DISPLAY is set)")
-    try:
-        import glfw
-    except ImportError as e:  # pragma: no cover - a dependency
-        raise _no_display_error(f"glfw is not installed ({e})") from None
-    glfw.ERROR_REPORTING = "ignore"
     from imumocap.render.context import create_window
 
     try:
-        target = create_window(
+        return create_window(
             width, height, "imumocap", vsync=vsync, samples=samples,
-            software_samples=software_samples,
+            software_samples=software_samples, fullscreen=fullscreen,
         )  # fmt: skip
     except RenderError:
         raise
     except Exception as e:  # any driver or glfw failure: one line, no traceback
         raise _no_display_error(f"cannot open a window ({str(e).splitlines()[0]})") from e
-    if fullscreen:
-        monitor = glfw.get_primary_monitor()
-        mode = glfw.get_video_mode(monitor) if monitor else None
-        if mode is not None:
-            glfw.set_window_monitor(
-                target.window, monitor, 0, 0, mode.size.width, mode.size.height, mode.refresh_rate
-            )
-    return target
 
 
 def open_source(spec: str, cfg: config_mod.Config, clock: Any) -> tuple[Any, dict[str, Any]]:
@@ -155,6 +173,8 @@ def run(args: argparse.Namespace) -> int:
     record_dir = Path(args.record_dir)
     if not record_dir.is_dir():
         raise ImuMocapError(f"--record-dir {record_dir}: no such folder")
+    if args.vmc:
+        parse_host_port(args.vmc)  # a bad value fails before any window opens
     # The window first: without a display nothing else is worth starting.
     target = open_window(
         width, height, vsync=cfg.render.vsync, samples=cfg.render.samples,
@@ -162,12 +182,14 @@ def run(args: argparse.Namespace) -> int:
     )  # fmt: skip
     clock = MonotonicClock()
     source = None
+    vmc = None
     try:
         source, extra = open_source(args.source or cfg.sensors.source, cfg, clock)
         app_cfg = extra.pop("config", cfg)
         app = App(app_cfg, source, target, clock, record_dir=record_dir, camera=args.camera,
                   **extra)  # fmt: skip
         with app:
+            vmc = attach_vmc(app, args.vmc)
             if args.record:
                 app.start_recording(args.record)
             shown = 0
@@ -188,6 +210,8 @@ def run(args: argparse.Namespace) -> int:
             for msg in app.messages[shown:]:
                 print(msg, file=sys.stderr)
     finally:
+        if vmc is not None:
+            vmc.close()
         if source is not None:
             source.stop()
         target.release()

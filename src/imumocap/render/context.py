@@ -376,10 +376,14 @@ def create_window(
     vsync: bool = True,
     samples: int = 4,
     software_samples: int | None = 0,
+    fullscreen: bool = False,
 ) -> WindowTarget:
     """Open a resizable glfw window with an OpenGL 3.3 core context (main thread only).
 
-    ``samples`` and ``software_samples`` as in :func:`create_offscreen`.
+    ``samples`` and ``software_samples`` as in :func:`create_offscreen`. ``fullscreen``: full
+    screen on the primary monitor in its current video mode (``width`` and ``height`` are then
+    ignored; a window of that size is opened when glfw reports no monitor). GLFW's own error
+    printing is switched off: every failure becomes one :class:`RenderError` line.
 
     Raises
     ------
@@ -393,6 +397,7 @@ def create_window(
         import moderngl
     except ImportError as e:  # pragma: no cover - both are dependencies
         raise RenderError(f"glfw or moderngl is not installed ({e}); {HEADLESS_HINT}") from e
+    glfw.ERROR_REPORTING = "ignore"
     if not glfw.init():
         raise RenderError(f"cannot open the display {os.environ.get('DISPLAY')!r}; {HEADLESS_HINT}")
     glfw.window_hint(glfw.CONTEXT_VERSION_MAJOR, 3)
@@ -407,7 +412,18 @@ def create_window(
         glfw.window_hint(glfw.CONTEXT_CREATION_API, glfw.EGL_CONTEXT_API)
     # Multisampling happens in our own framebuffer, so the window's needs none.
     glfw.window_hint(glfw.SAMPLES, 0)
-    window = glfw.create_window(int(width), int(height), title, None, None)
+    monitor = glfw.get_primary_monitor() if fullscreen else None
+    mode = glfw.get_video_mode(monitor) if monitor else None
+    if mode is not None:
+        # The monitor's own mode: no mode switch, the desktop's resolution and refresh rate.
+        glfw.window_hint(glfw.RED_BITS, mode.bits.red)
+        glfw.window_hint(glfw.GREEN_BITS, mode.bits.green)
+        glfw.window_hint(glfw.BLUE_BITS, mode.bits.blue)
+        glfw.window_hint(glfw.REFRESH_RATE, mode.refresh_rate)
+        width, height = mode.size.width, mode.size.height
+    else:
+        monitor = None
+    window = glfw.create_window(int(width), int(height), title, monitor, None)
     if not window:
         glfw.terminate()
         raise RenderError(f"cannot create an OpenGL 3.3 window; {HEADLESS_HINT}")

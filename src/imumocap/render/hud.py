@@ -1,7 +1,7 @@
 """The heads-up display: text and little drawings rasterised with Pillow, drawn as overlays.
 
 The HUD takes plain data (:class:`HudState`), never app objects. It is split into panels
-(status, sensors, score, calibration wizard, help); each panel is rasterised into its own RGBA
+(status, sensors, score, calibration wizard, help, notice); each panel is rasterised into its own RGBA
 texture only when its text changes (a cache keyed by the panel's formatted content), so an
 unchanged HUD costs one textured quad per panel and no Pillow work.
 
@@ -36,6 +36,8 @@ HELP_KEYS: tuple[tuple[str, str], ...] = (
     ("R", "record on / off"),
     ("P", "pause"),
     ("H", "this help"),
+    ("F12/S", "screenshot"),
+    ("drag/wheel", "orbit / zoom"),
     ("Esc", "quit"),
 )
 
@@ -70,6 +72,9 @@ class HudState:
     help_visible, recording, paused : bool
     camera : str
         Camera mode name shown in the status line ("" hides it).
+    notice : str
+        A short message (recording started, screenshot saved, sensor silent), shown at the
+        bottom centre; "" hides it. The app keeps it for a few seconds.
     """
 
     wizard_pose: str | None = None
@@ -86,6 +91,7 @@ class HudState:
     recording: bool = False
     paused: bool = False
     camera: str = ""
+    notice: str = ""
 
     @staticmethod
     def wizard_fields(wizard_state: Any) -> dict[str, Any]:
@@ -285,8 +291,16 @@ def status_lines(state: HudState) -> list[Line]:
 
 def help_lines() -> list[Line]:
     lines: list[Line] = [("Keys", WHITE, True)]
-    lines += [(f"{k:<4}  {what}", WHITE, False) for k, what in HELP_KEYS]
+    lines += [(f"{k}   {what}", WHITE, False) for k, what in HELP_KEYS]
     return lines
+
+
+def notice_lines(text: str, fnt: Any, width_px: float) -> list[Line]:
+    """The notice, wrapped to ``width_px`` (at most three lines, the last one cut short)."""
+    lines = _wrap(text, fnt, width_px)
+    if len(lines) > 3:
+        lines = [*lines[:2], lines[2] + " …"]
+    return [(t, YELLOW, False) for t in lines]
 
 
 # ---------------------------------------------------------------------------------------------
@@ -367,6 +381,10 @@ class HudRenderer:
             hl = help_lines()
             out.append(("help", (px, tuple(hl)), lambda: text_panel(hl, px),
                         lambda w, h: (width - margin - w, (height - h) // 2)))  # fmt: skip
+        if state.notice:
+            nl = notice_lines(state.notice, font(px), max(8 * px, width // 2))
+            out.append(("notice", (px, tuple(nl)), lambda: text_panel(nl, px),
+                        lambda w, h: ((width - w) // 2, height - 3 * margin - h)))  # fmt: skip
         return out
 
     def draw(self, state: HudState, size: tuple[int, int]) -> int:
