@@ -18,7 +18,9 @@ import select
 import shutil
 import socket
 import subprocess
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -172,6 +174,8 @@ def main() -> None:
     ap.add_argument("--rounds", type=int, default=5)
     ap.add_argument("--size", default="1280x720")
     ap.add_argument("--no-window", action="store_true")
+    ap.add_argument("--no-stall", action="store_true", help="skip the stall test")
+    ap.add_argument("--stall-seconds", type=float, default=10.0, help="length of each stall run")
     args = ap.parse_args()
     size = tuple(int(v) for v in args.size.lower().split("x"))
     defaults = RenderParams()
@@ -213,6 +217,24 @@ def main() -> None:
         else:
             print(f"window (Xvfb)               median {w['median_ms']:7.2f} ms "
                   f"({w['median_fps']:6.1f} fps)  p99 {w['p99_ms']:7.2f} ms")  # fmt: skip
+    if not args.no_stall:
+        # The stall test (tools/bench_stall.py, the whole app loop on a simulated suit with one
+        # sensor silent for 0.5 s) in a fresh interpreter, so its GL state is its own.
+        stall = subprocess.run(
+            [sys.executable, str(Path(__file__).with_name("bench_stall.py")),
+             "--seconds", str(args.stall_seconds)],
+            capture_output=True, text=True,
+        )  # fmt: skip
+        lines = stall.stdout.strip().splitlines()
+        if stall.returncode == 0 and lines:
+            st = json.loads(lines[-1])
+            result["stall"] = {k: v for k, v in st.items() if k != "pairs"}
+            print(f"stall test ({st['gap_bone']} silent {st['gap_s']} s): frame median "
+                  f"{st['median_ms']:.2f} ms, max {st['max_ms']:.2f} ms, slow frames in the "
+                  f"silence {st['gap_slow_frames']}, verdict {'ok' if st['ok'] else 'STALL'}")  # fmt: skip
+        else:
+            result["stall"] = {"error": (stall.stderr or stall.stdout)[-400:]}
+            print("stall test failed to run:", result["stall"]["error"])
     result["target_fps"] = 120
     result["meets_target"] = result["offscreen"]["default"]["median_fps"] >= 120
     print(json.dumps(result))
