@@ -208,3 +208,42 @@ def test_simulate_switches_single_sources(tmp_path):
     side = json.loads((tmp_path / "s.csv.truth.json").read_text())
     assert side["error_model"]["random_heading"] is False
     assert side["error_model"]["noise_rms_deg"] == 0.5
+
+
+def test_eval_prints_the_options_it_used_and_config_reaches_every_command(tmp_path, capsys):
+    """``--config`` sets the calibration and solver options of simulate, export and eval; eval
+    names them on one line, and the rocker contact gets its own slide metric."""
+    cfg = tmp_path / "bow_rocker.yaml"
+    cfg.write_text(
+        "schema_version: 1\n"
+        "calibration: {use_bow: true, initial_offset: final, sample_window_s: 0.5}\n"
+        "solver: {contact: rocker}\n"
+    )
+    rec = tmp_path / "w.csv"
+    argv = ["simulate", "walk", "--loop", "2", "--seed", "3", "--out", str(rec)]
+    assert main([*argv, "--config", str(cfg)]) == 0
+    side = json.loads((tmp_path / "w.csv.truth.json").read_text())
+    assert side["error_model"]["bow"] is True  # the configured wizard has the bow pose
+    capsys.readouterr()
+    assert main(["export", str(rec), "--csv", str(tmp_path / "p.csv"), "--config", str(cfg)]) == 0
+    capsys.readouterr()
+    report = tmp_path / "r.json"
+    assert (
+        main(["eval", "--truth", "walk", str(rec), "--config", str(cfg), "--report", str(report)])
+        == 0
+    )
+    out = capsys.readouterr().out
+    line = next(ln for ln in out.splitlines() if ln.strip().startswith("options:"))
+    for text in ("initial_offset final", "use_bow true", "sample_window_s 0.5", "contact rocker"):
+        assert text in line, line
+    assert str(cfg) in line
+    assert "rocker contact" in out
+    data = json.loads(report.read_text())
+    assert data["options"]["solver"]["contact"] == "rocker"
+    assert data["foot_slide_mm_per_frame"]["metric"] == "rocker_contact"
+    assert data["foot_slide_mm_per_frame"]["planted"]["mean_mm"] < 1e-6
+    assert data["orientation_deg"]["all"]["mean"] < 6.0  # bow and window really were used
+    # without the config: the shipped defaults, named as such
+    assert main(["eval", "--truth", "walk", str(rec), "--calibration-times", "4,8,16"]) == 0
+    out = capsys.readouterr().out
+    assert "contact ankle" in out and "use_bow false" in out and "(defaults)" in out

@@ -396,3 +396,93 @@ def test_summary_checks_lengths(truth):
     )
     with pytest.raises(ValueError, match="frames"):
         m.summarize(short, truth)
+
+
+# --------------------------------------------------------------------------------------------
+# Rolling-foot contact (solver.contact: rocker)
+# --------------------------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def rocker_walk():
+    """The shipped walk solved with the rocker contact, and the same motion's truth joints."""
+    from imumocap.motion.deepmimic import load_deepmimic, loop, shipped_clip, skeleton_from_rig
+    from imumocap.skeleton.params import SolverParams
+    from imumocap.skeleton.solver import solve_batch
+
+    clip = loop(load_deepmimic(shipped_clip("walk")), 2)
+    rig = skeleton_from_rig()
+    params = SolverParams(contact="rocker")
+    seq = solve_batch(rig, params, clip.t_s, clip.q_world_bone)
+    return seq, rig, params
+
+
+def _shins(seq):
+    return seq.q_world_bone[:, list(m.SHINS)]
+
+
+def _ankles_of(seq):
+    return seq.p_world_joint[:, list(m.ANKLES)]
+
+
+def test_contact_slide_of_the_rocker_solvers_own_output_is_zero(rocker_walk):
+    seq, rig, params = rocker_walk
+    s = m.contact_slide_mm_per_frame(_ankles_of(seq), _shins(seq), seq.planted, rig, params)
+    assert s.n_steps > 0.9 * len(seq)  # switches are the only steps left out
+    assert s.p95_mm < 1e-6
+    # ... while the planted ankle itself moves (the foot rolls): the ankle metric would not do
+    ankle = m.foot_slide_mm_per_frame(_ankles_of(seq), seq.planted)
+    assert ankle.mean_mm > 0.3
+
+
+def test_contact_slide_measures_an_injected_slide(rocker_walk):
+    seq, rig, params = rocker_walk
+    n = len(seq)
+    step_m = np.array([0.003, -0.004, 0.0])  # 5 mm per frame, horizontal
+    p = seq.p_world_joint + (np.arange(n)[:, None] * step_m)[:, None, :]
+    s = m.contact_slide_mm_per_frame(p[:, list(m.ANKLES)], _shins(seq), seq.planted, rig, params)
+    assert s.mean_mm == pytest.approx(5.0, abs=1e-6)
+    # a vertical motion is not a slide
+    p = seq.p_world_joint + (np.arange(n)[:, None] * np.array([0.0, 0.0, 0.002]))[:, None, :]
+    s = m.contact_slide_mm_per_frame(p[:, list(m.ANKLES)], _shins(seq), seq.planted, rig, params)
+    assert s.p95_mm < 1e-6
+
+
+def test_contact_slide_of_a_hand_rolled_sphere():
+    """A sphere of radius R rolling by theta about +X advances -R theta in Y without slipping;
+    dragging it on top adds exactly the drag."""
+    from imumocap.motion.deepmimic import skeleton_from_rig
+    from imumocap.skeleton.params import SolverParams
+    from imumocap.skeleton.solver import rocker_geometry
+
+    rig = skeleton_from_rig()
+    params = SolverParams(contact="rocker", rocker_forward_offset_m=0.03)
+    radius, o_rest = rocker_geometry(rig, params)
+    theta = np.linspace(0.0, 0.5, 51)
+    q = quat.from_axis_angle(np.array([1.0, 0.0, 0.0]), theta)  # (T, 4)
+    centre = np.stack((np.zeros_like(theta), -radius * theta, np.full_like(theta, radius)), 1)
+    ankle = centre - quat.rotate(q, o_rest)
+    p = np.stack((ankle, ankle + np.array([0.3, 0.0, 0.0])), axis=1)
+    q2 = np.stack((q, q), axis=1)
+    planted = np.zeros(len(theta), dtype=np.int8)
+    s = m.contact_slide_mm_per_frame(p, q2, planted, rig, params)
+    assert s.p95_mm < 1e-9 and s.n_steps == 50
+    drag = p + (np.arange(len(theta)) * 0.002)[:, None, None] * np.array([1.0, 0.0, 0.0])
+    s = m.contact_slide_mm_per_frame(drag, q2, planted, rig, params)
+    assert s.mean_mm == pytest.approx(2.0, abs=1e-9)
+
+
+def test_summary_picks_the_slide_metric_of_the_contact_model(rocker_walk):
+    from imumocap.skeleton.params import SolverParams
+
+    seq, rig, params = rocker_walk
+    rocker = m.summarize(seq, seq, fps=30.0, solver=params, skeleton=rig)
+    fs = rocker["foot_slide_mm_per_frame"]
+    assert fs["metric"] == "rocker_contact"
+    assert fs["planted"]["p95_mm"] < 1e-6 < fs["planted_ankle"]["mean_mm"]
+    assert fs["rocker_truth_itself"]["n_steps"] > 0
+    ankle = m.summarize(seq, seq, fps=30.0, solver=SolverParams(), skeleton=rig)
+    assert ankle["foot_slide_mm_per_frame"]["metric"] == "ankle"
+    assert ankle["foot_slide_mm_per_frame"]["planted"] == fs["planted_ankle"]
+    with pytest.raises(ValueError, match="skeleton"):
+        m.summarize(seq, seq, fps=30.0, solver=params)

@@ -146,3 +146,93 @@ def test_parse_times():
     assert pipeline.parse_times("4,8,12") == [4.0, 8.0, 12.0]
     with pytest.raises(ImuMocapError, match="comma-separated"):
         pipeline.parse_times("4;8")
+
+
+def _wizard_session(params, seed, noise_rms_deg=0.5, t_end_s=14.0, dt=0.01):
+    """A wizard run on noisy readings of a still player at 100 Hz: the wizard's calibration
+    and the same readings as a recording with the wizard's events."""
+    import dataclasses
+
+    import numpy as np
+
+    from imumocap.bones import N_BONES
+    from imumocap.calibration.calibrate import ideal_rotations
+    from imumocap.calibration.wizard import Wizard
+    from imumocap.geometry import quat
+
+    rng = np.random.default_rng(seed)
+    q_ref_world = quat.about_z(rng.uniform(0.0, 2.0 * np.pi, N_BONES))
+    q_bone_sensor = quat.random(rng, (N_BONES,))
+    sigma = np.radians(noise_rms_deg) / np.sqrt(3.0)
+    ident = np.tile(quat.IDENTITY, (N_BONES, 1))
+    valid = np.ones(N_BONES, dtype=bool)
+    wiz = Wizard(params)
+    wiz.start(0.0)
+    state = wiz.state
+    t_log, q_log = [], []
+    cal = None
+    for k in range(round(t_end_s / dt) + 1):
+        t = k * dt
+        pose = state.pose
+        q_true = (
+            ident
+            if pose in (None, "attention", "attention_final")
+            else ideal_rotations(params, pose)
+        )
+        noise = quat.from_rotvec(rng.normal(0.0, sigma, (N_BONES, 3)))
+        q = quat.multiply(quat.multiply(quat.multiply(q_ref_world, q_true), q_bone_sensor), noise)
+        t_log.append(t)
+        q_log.append(q)
+        state = wiz.update(t, q, valid)
+        if state.calibration is not None and cal is None:
+            cal = state.calibration
+    assert cal is not None
+    events = [(t, kind, {"pose": pose}) for kind, pose, t in wiz.pop_events()]
+    channels = Config().channels
+    from imumocap.bones import BONES
+
+    ch = np.array([channels[b] for b in BONES])
+    n = len(t_log)
+    rec = Recording.from_arrays(
+        np.repeat(np.array(t_log), N_BONES),
+        np.tile(ch, n),
+        np.concatenate(q_log),
+        events=events,
+    )
+    return cal, rec, dataclasses.replace(Config(), calibration=params)
+
+
+@pytest.mark.parametrize("initial_offset", ["final", "mean"])
+def test_window_readings_give_the_wizards_calibration(rig, initial_offset):
+    """``sample_window_s > 0``: the pipeline averages each pose over the same window as the
+    wizard (``window_mean`` on each channel's samples), so q0 and the headings match."""
+    from imumocap.calibration.params import CalibrationParams
+    from imumocap.geometry import quat
+
+    params = CalibrationParams(sample_window_s=0.5, initial_offset=initial_offset)
+    cal, rec, cfg = _wizard_session(params, seed=11)
+    solved = pipeline.solve_stream(rec, cfg, rig)
+    assert solved.calibration_source == "events"
+    got = solved.calibration
+    quat.assert_quat_close(got.q_ref_sensor_attention, cal.q_ref_sensor_attention, atol_rad=1e-9)
+    quat.assert_quat_close(got.q_world_ref, cal.q_world_ref, atol_rad=1e-9)
+    # The single reading at the instant (window 0) is a different, noisier q0: the test can fail.
+    single = pipeline.solve_stream(
+        rec, Config(calibration=CalibrationParams(initial_offset=initial_offset)), rig
+    ).calibration
+    assert quat.angle_between(single.q_ref_sensor_attention, cal.q_ref_sensor_attention).max() > (
+        1e-3
+    )
+
+
+def test_pose_readings_window_zero_is_the_resampled_reading(walk):
+    import numpy as np
+
+    sim = simulate(walk, ErrorModel(seed=2))
+    streams = pipeline.split_channels(sim.to_recording(), Config().channels)
+    times = {"attention": 4.0, "tpose": 8.0}
+    got = pipeline.pose_readings(streams, times, 0.0)
+    for name, t in times.items():
+        np.testing.assert_allclose(
+            got[name], pipeline.resample_channels(streams, np.array([t]))[0], atol=0.0
+        )

@@ -99,6 +99,7 @@ def eval_one(job: EvalJob) -> dict[str, Any]:
         bar.close()
     report = ev.report
     report["recording"] = job.rec
+    report["config"] = job.config
     report["truth"] = {
         "motion": job.truth,
         "loop": loop_n,
@@ -126,6 +127,8 @@ def table(report: dict[str, Any]) -> str:
     lines = [
         f"{report['recording']}: {report['frames']} frames, {report['duration_s']:.1f} s "
         f"at {report['fps']:g} Hz (calibration: {report['calibration']['source']})",
+        f"  options: {pipeline.options_line(report['options'])}"
+        + (f" (config {report['config']})" if report.get("config") else " (defaults)"),
         f"  {'bone':<12} {'mean deg':>9} {'rms':>7} {'p95':>7} {'max':>7}",
     ]
     for b in BONES:
@@ -144,15 +147,29 @@ def table(report: dict[str, Any]) -> str:
         f"{root['distance_travelled_m']:.2f} m walked (final error "
         f"{root['final_error_m'] * 100:.1f} cm)"
     )
-    lines.append(
-        f"  foot slide: planted {_fmt(fs['planted']['mean_mm'])} mm/frame; in true "
-        f"contact {_fmt(fs['truth_contact']['mean_mm'])} mm/frame (truth itself "
-        f"{_fmt(fs['truth_itself']['mean_mm'])})"
-    )
+    if fs.get("metric") == "rocker_contact":
+        lines.append(
+            f"  foot slide: rocker contact {_fmt(fs['planted']['mean_mm'])} mm/frame (truth "
+            f"through the same rocker {_fmt(fs['rocker_truth_itself']['mean_mm'])}); planted "
+            f"ankle {_fmt(fs['planted_ankle']['mean_mm'])} mm/frame (rolls by design)"
+        )
+    else:
+        lines.append(
+            f"  foot slide: planted {_fmt(fs['planted']['mean_mm'])} mm/frame; in true "
+            f"contact {_fmt(fs['truth_contact']['mean_mm'])} mm/frame (truth itself "
+            f"{_fmt(fs['truth_itself']['mean_mm'])})"
+        )
     jit = report["jitter_m_s3"]
     lines.append(
         f"  jitter: {_fmt(jit['estimate'], '.1f')} m/s^3 (truth {_fmt(jit['truth'], '.1f')})"
     )
+    game = report.get("game")
+    if game:
+        lines.append(
+            f"  game agreement ({game['laser_arm']} arm, {game['targets']} targets): straight "
+            f"{_fmt(game['straight']['accuracy'] * 100, '.1f')} %, aimed "
+            f"{_fmt(game['aimed']['accuracy'] * 100, '.1f')} %"
+        )
     return "\n".join(lines)
 
 

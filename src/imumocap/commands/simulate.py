@@ -42,7 +42,10 @@ def register(sub: argparse._SubParsersAction) -> None:
         action="store_true",
         help="start from every error source off (then switch single ones on)",
     )
-    p.add_argument("--config", help="configuration file (channels, calibration poses)")
+    p.add_argument(
+        "--config",
+        help="configuration file (channels, calibration poses; calibration.use_bow adds the bow)",
+    )
     p.add_argument("--overwrite", action="store_true", help="replace OUT if it exists")
     hints = typing.get_type_hints(ErrorModel)
     for f in dataclasses.fields(ErrorModel):
@@ -91,6 +94,8 @@ def run(args: argparse.Namespace) -> int:
     if not out.parent.exists():
         raise ImuMocapError(f"{out.parent}: no such directory")
     model = model_from_args(args)
+    if args.bow is None and cfg.calibration.use_bow and not model.bow:
+        model = dataclasses.replace(model, bow=True)  # the configured wizard has the bow
     truth = pipeline.load_motion(args.motion, args.loop)
     sim = simulate(truth.motion, model, cfg.calibration, cfg.channels)
     rec = sim.to_recording(cfg.channels)

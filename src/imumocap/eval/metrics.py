@@ -11,7 +11,9 @@ Definitions follow the field's usual practice (see docs/accuracy.md):
   of the horizontal distance the truth travelled, and the error accumulated over fixed windows;
 - foot sliding: horizontal displacement of a foot between consecutive frames while it is in
   contact, mm per frame (contact either the solver's planted foot or the truth's "moving less
-  than 1 cm per frame");
+  than 1 cm per frame"); with the rolling-foot contact (``solver.contact: rocker``) the slip of
+  the rocker's material point at the floor, i.e. the contact point's displacement minus the
+  no-slip rolling advance (:func:`contact_slide_mm_per_frame`);
 - jitter: mean norm of the third finite difference of joint positions times fps^3, m/s^3;
 - game agreement: how often the game's straight and aimed tests (Eq. 11-13) on the estimate
   agree with the same tests on the truth.
@@ -34,6 +36,8 @@ from imumocap.bones import BONES, JOINT_INDEX, JOINTS
 from imumocap.game.params import GameParams
 from imumocap.game.targets import Side, arm_indices, arm_tests, pointing_vectors
 from imumocap.geometry import quat
+from imumocap.skeleton.model import Skeleton
+from imumocap.skeleton.params import SolverParams
 from imumocap.skeleton.pose import PLANTED_LEFT, PLANTED_RIGHT, PoseSequence
 
 Array = NDArray[np.float64]
@@ -52,6 +56,7 @@ CONTACT_THRESHOLD_M = 0.01
 MIN_DRIFT_DISTANCE_M = 1.0
 
 ANKLES: tuple[int, int] = (JOINT_INDEX["ankle_l"], JOINT_INDEX["ankle_r"])
+SHINS: tuple[int, int] = (BONES.index("shin_l"), BONES.index("shin_r"))
 
 
 def _same_shape(a: Array, b: Array, what: str) -> None:
@@ -326,6 +331,102 @@ def foot_slide_truth_contact_mm_per_frame(
     return _slide(est, truth_contact_steps(true, threshold_m))
 
 
+def rocker_centres(
+    p_ankle: ArrayLike, q_shin: ArrayLike, skeleton: Skeleton, params: SolverParams
+) -> tuple[Array, float]:
+    """Centres of the two rocker spheres ``(T, 2, 3)`` and their radius ``R`` (m).
+
+    ``c = ankle + q_shin o_rest`` with ``R, o_rest`` from
+    :func:`imumocap.skeleton.solver.rocker_geometry` (the solver's own geometry).
+    """
+    from imumocap.skeleton.solver import rocker_geometry
+
+    p = _ankles(p_ankle, "p_ankle")
+    q = quat.check_unit(q_shin, "q_shin")
+    if q.shape != (*p.shape[:2], 4):
+        raise ValueError(f"q_shin must be {(*p.shape[:2], 4)}, got {q.shape}")
+    radius, o_rest = rocker_geometry(skeleton, params)
+    return p + quat.rotate(q, o_rest), radius
+
+
+def contact_slide_steps_m(
+    p_ankle: ArrayLike,
+    q_shin: ArrayLike,
+    planted: ArrayLike,
+    skeleton: Skeleton,
+    params: SolverParams,
+) -> tuple[Array, BoolArray]:
+    """Per-step horizontal slip of the planted rocker's floor contact, metres ``(T-1,)``, and
+    the mask of steps that count (the same foot planted in frames ``t-1`` and ``t``).
+
+    The material point of the sphere at the floor is ``c - R z_up``. Rolling without slipping
+    moves the centre by ``delta_phi x (R z_up)``, ``delta_phi`` the rotation vector of
+    ``q_shin(t) q_shin(t-1)*`` (the rocker is rigid with the shin), so the slip of step
+    ``t-1 -> t`` is the horizontal part of ``(c(t) - c(t-1)) - R delta_phi x z_up`` (the
+    ``-R z_up`` of the contact point cancels in the difference).
+    """
+    c, radius = rocker_centres(p_ankle, q_shin, skeleton, params)
+    q = quat.normalize(np.asarray(q_shin, dtype=np.float64))
+    pl = np.asarray(planted)
+    if pl.ndim != 1 or pl.shape[0] != c.shape[0]:
+        raise ValueError(f"planted must be ({c.shape[0]},), got {pl.shape}")
+    if not np.all(np.isin(pl, (PLANTED_LEFT, PLANTED_RIGHT))):
+        raise ValueError("planted must hold 0 (left) and 1 (right)")
+    n = c.shape[0]
+    if n < 2:
+        return np.zeros(0), np.zeros(0, dtype=bool)
+    k = pl[:-1].astype(np.intp)  # the foot planted at the start of each step
+    rows = np.arange(n - 1)
+    dc = c[rows + 1, k] - c[rows, k]
+    dq = quat.multiply(q[rows + 1, k], quat.conjugate(q[rows, k]))
+    phi = quat.to_rotvec(quat.canonical(dq))  # shortest way round
+    roll = radius * np.cross(phi, np.array([0.0, 0.0, 1.0]))
+    slip = np.linalg.norm((dc - roll)[:, :2], axis=-1)
+    return slip, pl[1:] == pl[:-1]
+
+
+def contact_slide_mm_per_frame(
+    p_ankle: ArrayLike,
+    q_shin: ArrayLike,
+    planted: ArrayLike,
+    skeleton: Skeleton,
+    params: SolverParams,
+) -> FootSlide:
+    """Slide of the rolling foot's floor contact (``solver.contact: rocker``), mm per frame.
+
+    With the rocker the planted ankle moves by design (the foot rolls), so the ankle's slide
+    says nothing about slipping. This measures the material point of the planted sphere at the
+    floor: its horizontal displacement between consecutive frames minus the no-slip rolling
+    advance (see :func:`contact_slide_steps_m`), over the steps in which the same foot stays
+    planted. Zero (to rounding) for the solver's own output.
+
+    Parameters
+    ----------
+    p_ankle : ndarray (T, 2, 3)
+        Left and right ankle positions, world metres.
+    q_shin : ndarray (T, 2, 4)
+        Left and right shin rotations (unit w, x, y, z).
+    planted : ndarray (T,)
+        The planted foot per frame (0 left, 1 right).
+    skeleton, params
+        The solver's body and parameters (rocker radius and offset).
+    """
+    slip, mask = contact_slide_steps_m(p_ankle, q_shin, planted, skeleton, params)
+    vals = 1000.0 * slip[mask]
+    if vals.size == 0:
+        return FootSlide(math.nan, math.nan, 0)
+    return FootSlide(float(vals.mean()), float(np.percentile(vals, 95)), int(vals.size))
+
+
+def lower_rocker(
+    p_ankle: ArrayLike, q_shin: ArrayLike, skeleton: Skeleton, params: SolverParams
+) -> NDArray[np.int8]:
+    """The foot whose rocker sphere reaches lower in each frame, ``(T,)`` of 0/1 (a truth's
+    contact decision under the rocker model)."""
+    c, _ = rocker_centres(p_ankle, q_shin, skeleton, params)
+    return np.where(c[:, 1, 2] < c[:, 0, 2], PLANTED_RIGHT, PLANTED_LEFT).astype(np.int8)
+
+
 # --------------------------------------------------------------------------------------------
 # Smoothness
 # --------------------------------------------------------------------------------------------
@@ -449,6 +550,8 @@ def summarize(
     windows_s: Sequence[float] = (10.0, 50.0),
     contact_threshold_m: float = CONTACT_THRESHOLD_M,
     probe_seed: int = 0,
+    solver: SolverParams | None = None,
+    skeleton: Skeleton | None = None,
 ) -> dict[str, Any]:
     """A JSON-ready accuracy report of ``est`` against ``truth`` (same frames, same order).
 
@@ -468,6 +571,12 @@ def summarize(
         Truth contact threshold for the field's foot-slide figure.
     probe_seed : int
         Seed of the probe targets.
+    solver : SolverParams, optional
+        The solver's parameters. With ``contact: rocker`` the planted-foot slide is the rocker's
+        floor-contact slip (:func:`contact_slide_mm_per_frame`, needs ``skeleton``); otherwise
+        (default) the planted ankle's displacement (:func:`foot_slide_mm_per_frame`).
+    skeleton : Skeleton, optional
+        The solver's body (rocker radius); required with ``contact: rocker``.
 
     Returns
     -------
@@ -501,7 +610,21 @@ def summarize(
     }
 
     ank = list(ANKLES)
-    slide_planted = foot_slide_mm_per_frame(est.p_world_joint[:, ank], est.planted)
+    shins = list(SHINS)
+    slide_ankle = foot_slide_mm_per_frame(est.p_world_joint[:, ank], est.planted)
+    rocker = solver is not None and solver.contact == "rocker"
+    if rocker:
+        if skeleton is None or solver is None:
+            raise ValueError("summarize: the rocker contact's slide needs the solver's skeleton")
+        slide_planted = contact_slide_mm_per_frame(
+            est.p_world_joint[:, ank], est.q_world_bone[:, shins], est.planted, skeleton, solver
+        )
+        t_ank, t_shin = truth.p_world_joint[:, ank], truth.q_world_bone[:, shins]
+        slide_model_truth = contact_slide_mm_per_frame(
+            t_ank, t_shin, lower_rocker(t_ank, t_shin, skeleton, solver), skeleton, solver
+        )
+    else:
+        slide_planted = slide_ankle
     slide_truth = foot_slide_truth_contact_mm_per_frame(
         est.p_world_joint[:, ank], truth.p_world_joint[:, ank], contact_threshold_m
     )
@@ -553,7 +676,9 @@ def summarize(
             "windows": windows,
         },
         "foot_slide_mm_per_frame": {
+            "metric": "rocker_contact" if rocker else "ankle",
             "planted": slide_planted._asdict(),
+            "planted_ankle": slide_ankle._asdict(),
             "truth_contact": slide_truth._asdict(),
             "truth_itself": slide_of_truth._asdict(),
             "contact_threshold_m": contact_threshold_m,
@@ -570,6 +695,10 @@ def summarize(
             "hit": _agreement_dict(game_agreement(g_est.hit, g_true.hit)),
         },
     }
+    if rocker:
+        # The truth through the same rocker model (its lower sphere planted): how far a real
+        # motion is from rolling without slipping on this foot shape.
+        report["foot_slide_mm_per_frame"]["rocker_truth_itself"] = slide_model_truth._asdict()
     out: dict[str, Any] = _json_ready(report)
     return out
 
@@ -578,10 +707,13 @@ __all__ = [
     "ANKLES",
     "BONE_AXIS",
     "CONTACT_THRESHOLD_M",
+    "SHINS",
     "Agreement",
     "FootSlide",
     "WindowError",
     "contact_mask_from_planted",
+    "contact_slide_mm_per_frame",
+    "contact_slide_steps_m",
     "direction_error_deg",
     "distance_travelled_m",
     "foot_slide_mm_per_frame",
@@ -589,8 +721,10 @@ __all__ = [
     "game_agreement",
     "jitter",
     "joint_position_error_m",
+    "lower_rocker",
     "orientation_error_deg",
     "probe_targets",
+    "rocker_centres",
     "root_drift_percent",
     "root_error_m",
     "root_window_error_m",

@@ -9,7 +9,8 @@ The steps, each a function so tests and tools can call them on their own:
    from the first sample: attention at 4 s, T-pose at 8 s, attention again at 12 s);
 3. :func:`resample_channels` brings every channel onto one frame clock (slerp between the two
    samples around each frame time, or latest-sample-hold);
-4. :func:`solve_stream` calibrates with the readings at the pose instants (Eq. 2-8), applies
+4. :func:`solve_stream` calibrates with the readings at the pose instants (Eq. 2-8; averaged
+   over the last ``sample_window_s`` of each countdown when set, :func:`pose_readings`), applies
    the calibration to every frame and runs the foot-anchored solver (Eq. 9-10);
 5. :func:`export_files` writes BVH and pose CSV; :func:`evaluate` scores against a truth motion.
 """
@@ -245,6 +246,29 @@ class Solved:
     skeleton: Skeleton
 
 
+def pose_readings(
+    streams: Sequence[ChannelStream],
+    times: Mapping[str, float],
+    window_s: float = 0.0,
+    method: str = "slerp",
+) -> dict[str, Array]:
+    """Each pose's reading of every bone, ``name -> (10, 4)``, as the wizard takes it.
+
+    ``window_s > 0`` (``calibration.sample_window_s``): per channel the rotation mean of the
+    samples in ``(t_pose - window_s, t_pose]`` (:func:`~imumocap.calibration.window_mean`, the
+    wizard's average; the latest sample when the window holds none). ``0``: the single reading
+    at the pose instant (paper IV.E), resampled with ``method``.
+    """
+    from imumocap.calibration import window_mean
+
+    w = float(window_s)
+    if w > 0.0:
+        return {
+            n: np.stack([window_mean(s.t_s, s.q, t, w) for s in streams]) for n, t in times.items()
+        }
+    return {n: resample_channels(streams, np.array([t]), method)[0] for n, t in times.items()}
+
+
 def solve_stream(
     rec: Recording,
     config: Config,
@@ -286,7 +310,7 @@ def solve_stream(
         rate = estimate_rate_hz(streams)
     if not (np.isfinite(rate) and 1.0 <= rate <= 2000.0):
         raise PipelineError(f"frame rate must be within 1-2000 Hz, got {rate_hz!r}")
-    readings = {n: resample_channels(streams, np.array([t]), method)[0] for n, t in times.items()}
+    readings = pose_readings(streams, times, params.sample_window_s, method)
     cal = calibrate(
         readings["attention"],
         readings["tpose"],
@@ -312,6 +336,44 @@ def solve_stream(
     if progress:
         progress("solve", 1)
     return Solved(poses, cal, times, source, rate, skeleton)
+
+
+def options_used(config: Config) -> dict[str, Any]:
+    """The calibration and solver options that change the result (for reports and the table)."""
+    cal = config.calibration
+    solver = config.solver if config.solver else SolverParams()
+    out: dict[str, Any] = {
+        "calibration": {
+            "initial_offset": cal.initial_offset,
+            "heading_reference": cal.heading_reference,
+            "heading_pose": cal.heading_pose,
+            "use_bow": bool(cal.use_bow),
+            "sample_window_s": float(cal.sample_window_s),
+        },
+        "solver": {"contact": solver.contact},
+    }
+    if solver.contact == "rocker":
+        out["solver"]["rocker_radius_leg_fraction"] = float(solver.rocker_radius_leg_fraction)
+        out["solver"]["rocker_forward_offset_m"] = float(solver.rocker_forward_offset_m)
+    return out
+
+
+def options_line(options: Mapping[str, Any]) -> str:
+    """One line naming the options of :func:`options_used`, e.g. ``calibration: initial_offset
+    mean, ...; solver: contact ankle``."""
+
+    def fmt(v: Any) -> str:
+        if isinstance(v, bool):
+            return "true" if v else "false"
+        if isinstance(v, float):
+            return f"{v:g}"
+        return str(v)
+
+    parts = [
+        f"{section}: " + ", ".join(f"{k} {fmt(v)}" for k, v in values.items())
+        for section, values in options.items()
+    ]
+    return "; ".join(parts)
 
 
 # --- 5. outputs -----------------------------------------------------------------------------
@@ -447,13 +509,17 @@ def evaluate(
         )
     est = PoseSequence(ps.t_s[sel], ps.q_world_bone[sel], ps.p_world_joint[sel], ps.planted[sel])
     true_seq = truth_sequence(truth, skeleton, est.t_s)
-    report = summarize(est, true_seq, fps=solved.rate_hz, game=config.game)
+    solver = config.solver if config.solver else SolverParams()
+    report = summarize(
+        est, true_seq, fps=solved.rate_hz, game=config.game, solver=solver, skeleton=skeleton
+    )
     report["calibration"] = {
         "times_s": solved.calibration_times,
         "source": solved.calibration_source,
         "heading_source": list(solved.calibration.heading_source),
         "drift_angle_deg": np.degrees(solved.calibration.drift_angle_rad).tolist(),
     }
+    report["options"] = options_used(config)
     report["truth_span_s"] = [t0, t1]
     if progress:
         progress("evaluate", 1)
