@@ -453,3 +453,57 @@ def test_schedule_drives_the_wizard_and_stored_calibration_tracks_at_once(
         assert "full calibration" in app3.messages[-1]
     finally:
         app3.close()
+
+
+@pytest.mark.gl
+def test_recalibration_on_the_demo_performer(target, tmp_path):
+    """C while tracking the demo performer: it performs the poses again in step with the wizard,
+    which completes a second calibration without repeating the T-pose; Y then re-aligns the
+    headings from one attention pose; tracking stays within a few degrees throughout."""
+    from imumocap.app import demo_source
+
+    cfg = config_mod.load(None)
+    clock = FakeClock(STEP_S)
+    demo = demo_source(cfg, clock)
+    app = App(cfg, demo, target, clock, record_dir=tmp_path)
+
+    def track(seconds: float) -> np.ndarray:
+        med = []
+        end = clock.now_s() + seconds
+        while clock.now_s() < end - 1e-9:
+            app.frame()
+            t = clock.now_s() - STEP_S
+            med.append(np.median(angle_deg(app.pose.q_world_bone, demo.truth_at(t))))
+        return np.array(med)
+
+    try:
+        run_until(app, clock, demo.loop_start_s + 6.0)  # walking
+        first = app.calibration
+        assert app.tracking and first is not None
+        n_events = len(app.wizard_events)
+        app.press("C")
+        app.frame()
+        t_c = clock.now_s() - STEP_S
+        assert demo.activity_at(t_c + 1.0) == "calibration"
+        assert app.hud_state.wizard_pose == "attention"
+        run_until(app, clock, t_c + demo.loop_start_s + 0.5)
+        again = app.wizard_events[n_events:]
+        assert wizard_phases(again) == ["attention", "tpose", "attention_final", "tracking"]
+        samples = [t - t_c for kind, _n, t in again if kind == "sample"]
+        cd = cfg.calibration.countdown_s
+        np.testing.assert_allclose(samples, [cd, 2 * cd, 3 * cd], atol=STEP_S + 1e-9)
+        assert app.calibration is not first and app.wizard_state.tracking
+        med = track(12.0)
+        assert np.percentile(med, 95) < 3.0, np.percentile(med, 95)
+
+        n_events = len(app.wizard_events)
+        app.press("Y")
+        app.frame()
+        t_y = clock.now_s() - STEP_S
+        assert app.wizard_state.phase is Phase.HEADING
+        run_until(app, clock, t_y + cd + 1.5)
+        assert wizard_phases(app.wizard_events[n_events:]) == ["heading", "tracking"]
+        med = track(8.0)
+        assert np.percentile(med, 95) < 3.0, np.percentile(med, 95)
+    finally:
+        app.close()

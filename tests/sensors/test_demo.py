@@ -154,3 +154,50 @@ def test_demo_motion_feeds_the_device_simulators():
     np.testing.assert_allclose(np.linalg.norm(q, axis=1), 1.0, atol=1e-9)
     np.testing.assert_allclose(q[10], q[0])
     assert np.all(np.isfinite(motion(1e5)))
+
+
+@pytest.mark.parametrize("heading_only", [False, True], ids=["full", "heading"])
+def test_perform_calibration_repeats_the_poses_on_the_wizard_schedule(demo, heading_only):
+    """Mid-walk, the performer turns to attention, holds the poses at the wizard's instants after
+    the request (the start-up readings again), then walks from the loop's start."""
+    tap = QueueTap(demo.buffer)
+    cd = Config().calibration.countdown_s
+    demo.pump(100.0)
+    first = {}
+    for pose, t in demo.calibration_times().items():
+        demo.pump(100.0 + t)
+        first[pose] = _readings(demo)
+    t_req = demo.loop_start_s + 7.3  # walking
+    for position in np.arange(demo.loop_start_s, t_req, 0.01):
+        demo.pump(100.0 + position)
+    assert demo.activity_at(t_req) == "walk"
+    before = _readings(demo)
+    demo.perform_calibration(100.0 + t_req, heading_only=heading_only)
+    assert demo.activity_at(t_req + 1.0) == "calibration"
+    # A smooth turn, not a jump: 0.1 s in, every sensor is still near where it was.
+    demo.pump(100.0 + t_req + 0.1)
+    assert np.degrees(quat.angle_between(_readings(demo), before)).max() < 10.0
+    poses = ["attention"] if heading_only else list(first)
+    for k, pose in enumerate(poses):
+        demo.pump(100.0 + t_req + (k + 1) * cd)
+        again = _readings(demo)
+        # The same pose as at start-up (noise and drift of the mild suit aside).
+        assert np.degrees(quat.angle_between(again, first[pose])).max() < 2.0, pose
+    end = t_req + (cd + 1.25 if heading_only else demo.loop_start_s)
+    assert demo.activity_at(end - 0.01) == "calibration" and demo.activity_at(end + 0.5) == "walk"
+    cal = calibrate(first["attention"], first["tpose"], first["attention_final"],
+                    Config().calibration)  # fmt: skip
+    errs = []
+    for position in np.arange(end + 0.5, end + 12.0, 0.25):
+        demo.pump(100.0 + position)
+        errs.append(
+            np.degrees(quat.angle_between(cal.apply(_readings(demo)), demo.truth_at(position)))
+        )
+    others = [BONE_INDEX[b] for b in BONES if b != "pelvis"]
+    assert np.array(errs)[:, others].mean() < 2.0
+    # Each channel's time stamps keep increasing through the interruption.
+    samples = tap.drain()
+    for ch in Config().channels.values():
+        t = np.array([s.t_ns for s in samples if s.channel == ch])
+        assert np.all(np.diff(t) > 0), ch
+        assert np.diff(t).max() < 0.05e9  # no gap

@@ -10,6 +10,12 @@ then scripted moves that the walk clip lacks:
    leaning a little: the foot-anchored solver lowers the body), standing up, pointing (the right
    arm raised straight toward the screen, the game's aim), lowering the arm, walking again.
 
+:meth:`DemoSource.perform_calibration` (the app calls it when C or Y starts the wizard) makes the
+performer do the poses again from a given instant, on the same schedule: it moves from wherever
+it is to attention in ``transition_s``, then plays the start-up calibration readings again
+(attention, T-pose, attention; or, heading-only, the attention alone and back), then starts the
+activity loop afresh, exactly as after the first calibration.
+
 The sensor readings come from :func:`imumocap.eval.simulate.simulate` with
 :meth:`~imumocap.eval.simulate.ErrorModel.mild`: random reference headings and mountings (which
 the calibration removes), small noise and drift. Everything is precomputed at construction
@@ -96,6 +102,11 @@ CROUCH = _pose(
 #: Pointing: the right arm raised straight toward the screen (+90 deg about +X turns the hanging
 #: arm (0, 0, -1) to (0, 1, 0)), slightly up.
 POINT = _pose(upper_arm_r=(95.0, 0.0, 0.0), forearm_r=(95.0, 0.0, 0.0))
+
+
+def _smoothstep(u: Array) -> Array:
+    u = np.clip(u, 0.0, 1.0)
+    return u * u * (3.0 - 2.0 * u)
 
 
 def _blend(q_from: Array, q_to: Array, duration_s: float, rate_hz: float) -> Array:
@@ -196,6 +207,17 @@ class DemoSource:
         self._anchor_s: float | None = None
         self._cursor = 0
         self._pass = 0
+        #: Performance time of the main streams' samples is ``t + _offset_s``.
+        self._offset_s = 0.0
+        #: A calibration being performed: (t_rel, channel, q, start position, duration).
+        self._insert: tuple[Array, NDArray[np.int64], Array, float, float] | None = None
+        self._insert_cursor = 0
+        #: (from position, loop origin): from that position on, the loop starts at the origin.
+        self._origins: list[tuple[float, float]] = [(0.0, self.loop_start_s)]
+        #: (start, end) positions of the calibrations performed on request.
+        self._calibrations: list[tuple[float, float]] = []
+        self._last_q: dict[int, tuple[float, float, float, float]] = {}
+        self._lock = threading.Lock()
         self._published = 0
         self._position_s = 0.0
         self._state = "ready"
@@ -208,11 +230,16 @@ class DemoSource:
         """Performance seconds at which each calibration pose is held (the wizard's instants)."""
         return {pose: t for _kind, pose, t in self.simulation.events}
 
+    def _loop_origin(self, position_s: float) -> float:
+        return [o for p, o in self._origins if p <= position_s][-1]
+
     def activity_at(self, position_s: float) -> str:
-        """What the performer does at performance time ``position_s``."""
-        if position_s < self.loop_start_s:
+        """What the performer does at performance time ``position_s`` (calibrations performed
+        on request so far included)."""
+        origin = self._loop_origin(position_s)
+        if position_s < origin:
             return "calibration"
-        local = (position_s - self.loop_start_s) % self.period_s
+        local = (position_s - origin) % self.period_s
         name = "walk"
         for start, seg in self.performance.segments:
             if local >= start:
@@ -224,7 +251,7 @@ class DemoSource:
         the calibration poses, the motion's first frame (tests compare only after it)."""
         from imumocap.eval.simulate import sample_motion
 
-        local = max(position_s - self.loop_start_s, 0.0) % self.period_s
+        local = max(position_s - self._loop_origin(position_s), 0.0) % self.period_s
         perf = self.performance
         return sample_motion(perf.t_s, perf.q_world_bone, np.array([local]))[0]
 
@@ -240,37 +267,131 @@ class DemoSource:
         if self._state == "stopped":
             raise RuntimeError("the demo performer was stopped")
         now = self.clock() if now_s is None else float(now_s)
-        if self._anchor_s is None:
-            self._anchor_s = now
-            self._state = "playing"
-        position = max(now - self._anchor_s, 0.0)
+        with self._lock:
+            if self._anchor_s is None:
+                self._anchor_s = now
+                self._state = "playing"
+            return self._advance(max(now - self._anchor_s, 0.0))
+
+    def _advance(self, position: float) -> int:
+        """Publish everything due by performance time ``position`` (lock held)."""
         n = 0
+        if self._insert is not None:
+            t_rel, ch, q, p0, duration = self._insert
+            stop = int(np.searchsorted(t_rel, position - p0, side="right"))
+            n += self._publish(t_rel, ch, q, self._insert_cursor, stop, p0)
+            self._insert_cursor = max(self._insert_cursor, stop)
+            if position < p0 + duration:
+                self._position_s = position
+                return n
+            # Done: the activity loop starts afresh, as after the start-up calibration.
+            self._insert = None
+            self._offset_s = p0 + duration - self.loop_start_s
+            self._cursor = self._loop_first
+            self._pass += 1
         while True:
-            offset = self._pass * self.period_s  # performance time of this pass's samples
+            offset = self._offset_s  # performance time of this pass's samples
             stop = int(np.searchsorted(self._t, position - offset, side="right"))
-            n += self._publish(self._cursor, stop, offset)
+            n += self._publish(self._t, self._ch, self._q, self._cursor, stop, offset)
             self._cursor = max(self._cursor, stop)
             if self._cursor < len(self._t):
                 break
             # End of the pass: the loop part plays again, one period later.
             self._pass += 1
+            self._offset_s += self.period_s
             self._cursor = self._loop_first
         self._position_s = position
         return n
 
-    def _publish(self, start: int, stop: int, offset_s: float) -> int:
+    def _publish(
+        self, t: Array, chan: NDArray[np.int64], quats: Array, start: int, stop: int,
+        offset_s: float,
+    ) -> int:  # fmt: skip
         if stop <= start:
             return 0
         anchor = self._anchor_s if self._anchor_s is not None else 0.0
-        t_ns = np.rint((self._t[start:stop] + offset_s + anchor) * 1e9).astype(np.int64)
-        chans = self._ch[start:stop].tolist()
-        qs = self._q[start:stop].tolist()
+        t_ns = np.rint((t[start:stop] + offset_s + anchor) * 1e9).astype(np.int64)
+        chans = chan[start:stop].tolist()
+        qs = quats[start:stop].tolist()
         writers = self._writers
+        last = self._last_q
         for k, ch in enumerate(chans):
             q = qs[k]
-            writers[ch].publish((q[0], q[1], q[2], q[3]), t_ns=int(t_ns[k]))
+            last[ch] = qk = (q[0], q[1], q[2], q[3])
+            writers[ch].publish(qk, t_ns=int(t_ns[k]))
         self._published += stop - start
         return stop - start
+
+    # -- calibration on request -----------------------------------------------------------------
+
+    def perform_calibration(self, now_s: float | None = None, heading_only: bool = False) -> None:
+        """Perform the calibration poses again, starting at clock time ``now_s``.
+
+        In step with a wizard started at ``now_s`` on its default schedule (countdown
+        ``calibration.countdown_s``): the performer turns from its current pose to attention in
+        ``transition_s`` and holds it to the first sample; then, full, the T-pose and attention
+        again exactly as at start-up; heading-only, it goes back to the motion after the one
+        attention sample. Then the activity loop starts afresh. Before the first pump this only
+        starts the performance (which begins with the calibration anyway).
+        """
+        now = self.clock() if now_s is None else float(now_s)
+        with self._lock:
+            if self._state == "stopped":
+                raise RuntimeError("the demo performer was stopped")
+            if self._anchor_s is None:
+                self._anchor_s = now
+                self._state = "playing"
+                return
+            p0 = max(now - self._anchor_s, 0.0)
+            self._advance(p0)  # what was due before the interruption
+            t_rel, ch, q, duration = self._calibration_streams(heading_only)
+            self._blend_from_last(t_rel, ch, q, 0.0, self.model.transition_s)
+            self._insert = (t_rel, ch, q, p0, duration)
+            self._insert_cursor = 0
+            self._origins.append((p0, p0 + duration))
+            self._calibrations.append((p0, p0 + duration))
+
+    def _calibration_streams(
+        self, heading_only: bool
+    ) -> tuple[Array, NDArray[np.int64], Array, float]:
+        """The start-up calibration readings (times from 0), or heading-only: the attention hold
+        and a blend back to the loop's first readings; and their duration."""
+        first = self._loop_first
+        if not heading_only:
+            return (
+                self._t[:first].copy(),
+                self._ch[:first].copy(),
+                self._q[:first].copy(),
+                (self.loop_start_s),
+            )
+        m = self.model
+        hold_end = self.config.calibration.countdown_s + m.react_s
+        end = hold_end + m.transition_s
+        k_end = int(np.searchsorted(self._t, end, side="left"))
+        t, ch, q = self._t[:k_end].copy(), self._ch[:k_end].copy(), self._q[:k_end].copy()
+        blend = t >= hold_end
+        for c in np.unique(ch).tolist():
+            mine = ch == c
+            held = np.flatnonzero(mine & ~blend)
+            after = first + int(np.argmax(self._ch[first:] == c))
+            sel = mine & blend
+            if held.size == 0 or not sel.any():
+                continue
+            u = _smoothstep((t[sel] - hold_end) / m.transition_s)
+            q[sel] = quat.slerp(q[held[-1]][None], self._q[after][None], u)
+        return t, ch, q, end
+
+    def _blend_from_last(
+        self, t: Array, ch: NDArray[np.int64], q: Array, t0: float, duration_s: float
+    ) -> None:
+        """Blend each channel's readings in ``[t0, t0 + duration_s)`` from its last published
+        reading (in place): the performer moves there from where it was."""
+        window = (t >= t0) & (t < t0 + duration_s)
+        for c, q_last in self._last_q.items():
+            sel = window & (ch == c)
+            if sel.any():
+                u = _smoothstep((t[sel] - t0) / duration_s)
+                q[sel] = quat.slerp(np.asarray(q_last)[None], q[sel], u)
 
     def start(self) -> DemoSource:
         """Publish on a thread at about 100 Hz on :attr:`clock` until :meth:`stop`."""
@@ -296,6 +417,7 @@ class DemoSource:
         self._state = "stopped"
 
     def status(self) -> tuple[DemoStatus]:
+        """One :class:`DemoStatus`."""
         return (
             DemoStatus(
                 "demo",
