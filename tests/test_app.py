@@ -507,3 +507,45 @@ def test_recalibration_on_the_demo_performer(target, tmp_path):
         assert np.percentile(med, 95) < 3.0, np.percentile(med, 95)
     finally:
         app.close()
+
+
+@pytest.mark.gl
+def test_pause_stops_the_wizard_countdown_and_the_demo_performer(target, tmp_path):
+    """P during the first attention countdown: the countdown and the performer stand still (its
+    sensors keep reporting, so nothing goes stale); after P again the wizard samples the poses
+    late by the pause, in step with the performer, and calibrates as well as without a pause."""
+    from imumocap.app import demo_source
+
+    cfg = config_mod.load(None)
+    clock = FakeClock(STEP_S)
+    demo = demo_source(cfg, clock)
+    app = App(cfg, demo, target, clock, record_dir=tmp_path)
+    cd = cfg.calibration.countdown_s
+    try:
+        run_until(app, clock, 1.0)
+        left = app.wizard_state.seconds_left
+        app.press("P")
+        run_until(app, clock, 4.0)
+        assert app.paused and app.hud_state.paused
+        assert app.wizard_state.seconds_left == pytest.approx(left, abs=1e-6)
+        assert not app.stale.any()
+        pos = demo.status()[0].position_s
+        run_until(app, clock, 6.0)
+        assert demo.status()[0].position_s == pos  # frozen
+        app.press("P")
+        run_until(app, clock, 5.0 + demo.loop_start_s)
+        samples = [t for kind, _n, t in app.wizard_events if kind == "sample"]
+        paused_s = 5.0  # pressed in the frame at 1.0 s, released in the frame at 6.0 s
+        np.testing.assert_allclose(
+            samples, [cd + paused_s, 2 * cd + paused_s, 3 * cd + paused_s], atol=STEP_S + 1e-9
+        )
+        assert wizard_phases(app.wizard_events)[-1] == "tracking"
+        med = []
+        for _ in range(80):
+            app.frame()
+            truth = demo.truth_at(demo.status()[0].position_s)
+            med.append(np.median(angle_deg(app.pose.q_world_bone, truth)))
+        assert np.percentile(med, 95) < 3.0, np.percentile(med, 95)
+        assert "paused" in app.messages and "resumed" in app.messages
+    finally:
+        app.close()

@@ -19,7 +19,8 @@ One frame (:meth:`App.frame`) is, always in this order:
    (Eq. 8, 2-4), smoothing and the solver (Eq. 9-10). A bone whose channel is missing or stale
    keeps its last rotation, so one silent sensor freezes one limb, not the avatar. While
    paused the pose freezes and the wizard's countdown stands still (the wizard runs on the app
-   clock minus the time spent paused).
+   clock minus the time spent paused); a source with ``set_paused(paused, now_s)`` (the demo
+   performer) freezes with it, so a paused calibration stays in step.
 4. **Outputs**: every callable in :attr:`App.outputs` gets ``(pose, t_s)``, ``t_s`` seconds since
    the first frame (e.g. ``VMCSender(app.skeleton, host, port).send``).
 5. **Game step** (Eq. 11-13), only while tracking and not paused.
@@ -422,6 +423,9 @@ class App:
         elif name == "pause":
             self.paused = not self.paused
             self.messages.append("paused" if self.paused else "resumed")
+            freeze = getattr(self.source, "set_paused", None)
+            if callable(freeze):  # the demo performer freezes too, in step with the wizard
+                freeze(self.paused, now_s)
         elif name == "help":
             self.help_visible = not self.help_visible
         elif name == "quit":

@@ -201,3 +201,23 @@ def test_perform_calibration_repeats_the_poses_on_the_wizard_schedule(demo, head
         t = np.array([s.t_ns for s in samples if s.channel == ch])
         assert np.all(np.diff(t) > 0), ch
         assert np.diff(t).max() < 0.05e9  # no gap
+
+
+def test_set_paused_freezes_the_performer_and_goes_on_where_it_froze(demo):
+    tap = QueueTap(demo.buffer)
+    for k in range(200):
+        demo.pump(100.0 + 0.01 * k)
+    demo.set_paused(True, 102.0)
+    frozen = _readings(demo)
+    for k in range(100):
+        demo.pump(102.0 + 0.01 * (k + 1))
+    held = tap.drain()
+    assert demo.status()[0].position_s == pytest.approx(2.0)
+    # Still reporting (fresh time stamps), the same frozen pose.
+    np.testing.assert_array_equal(_readings(demo), frozen)
+    assert max(s.t_ns for s in held) >= 102.9e9
+    demo.set_paused(False, 110.0)
+    demo.pump(110.5)
+    assert demo.status()[0].position_s == pytest.approx(2.5)
+    after = tap.drain()
+    assert min(s.t_ns for s in after) > max(s.t_ns for s in held)

@@ -217,6 +217,9 @@ class DemoSource:
         #: (start, end) positions of the calibrations performed on request.
         self._calibrations: list[tuple[float, float]] = []
         self._last_q: dict[int, tuple[float, float, float, float]] = {}
+        #: Performance position where :meth:`set_paused` froze the performer (None: playing).
+        self._paused_at: float | None = None
+        self._held_ns = -(2**62)
         self._lock = threading.Lock()
         self._published = 0
         self._position_s = 0.0
@@ -271,7 +274,38 @@ class DemoSource:
             if self._anchor_s is None:
                 self._anchor_s = now
                 self._state = "playing"
+            if self._paused_at is not None:
+                return self._hold(now)
             return self._advance(max(now - self._anchor_s, 0.0))
+
+    def _hold(self, now: float) -> int:
+        """Frozen: every sensor reports its last reading again, at most at :data:`RATE_HZ`."""
+        t_ns = round(now * 1e9)
+        if t_ns - self._held_ns < round(1e9 / RATE_HZ):
+            return 0
+        self._held_ns = t_ns
+        for ch, q in self._last_q.items():
+            self._writers[ch].publish(q, t_ns=t_ns)
+        self._published += len(self._last_q)
+        return len(self._last_q)
+
+    def set_paused(self, paused: bool, now_s: float | None = None) -> None:
+        """Freeze the performer at clock time ``now_s`` (its sensors keep reporting the frozen
+        pose) or let it go on from where it froze (the app's P, so the performance stays in step
+        with the wizard's paused countdown)."""
+        now = self.clock() if now_s is None else float(now_s)
+        with self._lock:
+            if self._anchor_s is None:
+                self._anchor_s = now
+                self._state = "playing"
+            if paused and self._paused_at is None:
+                position = max(now - self._anchor_s, 0.0)
+                self._advance(position)  # publish what was due before freezing
+                self._paused_at = position
+            elif not paused and self._paused_at is not None:
+                # Shift the performance by the time spent frozen.
+                self._anchor_s = now - self._paused_at
+                self._paused_at = None
 
     def _advance(self, position: float) -> int:
         """Publish everything due by performance time ``position`` (lock held)."""
@@ -342,7 +376,8 @@ class DemoSource:
                 self._anchor_s = now
                 self._state = "playing"
                 return
-            p0 = max(now - self._anchor_s, 0.0)
+            # Frozen (set_paused): the poses start where it froze, when it goes on.
+            p0 = self._paused_at if self._paused_at is not None else max(now - self._anchor_s, 0.0)
             self._advance(p0)  # what was due before the interruption
             t_rel, ch, q, duration = self._calibration_streams(heading_only)
             self._blend_from_last(t_rel, ch, q, 0.0, self.model.transition_s)
