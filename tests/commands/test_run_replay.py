@@ -291,6 +291,26 @@ def test_run_window_screenshot_under_xvfb(tmp_path):
     assert ("phase", "attention") in [(k, d.get("name")) for _t, k, d in got.events]
 
 
+@pytest.mark.window
+def test_run_fullscreen_takes_the_monitor_size_under_xvfb(tmp_path):
+    if shutil.which("xvfb-run") is None:
+        pytest.skip("xvfb-run is not installed")
+    shot = tmp_path / "full.png"
+    p = subprocess.run(
+        ["xvfb-run", "-a", "-s", "-screen 0 640x400x24", sys.executable, "-m", "imumocap", "run",
+         "--fullscreen", "--width", str(W), "--height", str(H), "--screenshot", str(shot),
+         "--frames", "3", "--record-dir", str(tmp_path)],
+        env=_env_without_display(), capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    if p.returncode == RenderError.exit_code:
+        pytest.skip(f"no GL window under Xvfb: {p.stderr.strip()}")
+    assert p.returncode == 0, p.stderr
+    from PIL import Image
+
+    # The primary monitor's video mode, not --width/--height.
+    assert np.asarray(Image.open(shot)).shape == (400, 640, 3)
+
+
 def test_open_source_names(cfg, rec_path):
     from imumocap.clock import MonotonicClock
     from imumocap.commands.run import open_source
