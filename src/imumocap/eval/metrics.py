@@ -16,7 +16,8 @@ Definitions follow the field's usual practice (see docs/accuracy.md):
   no-slip rolling advance (:func:`contact_slide_mm_per_frame`);
 - jitter: mean norm of the third finite difference of joint positions times fps^3, m/s^3;
 - game agreement: how often the game's straight and aimed tests (Eq. 11-13) on the estimate
-  agree with the same tests on the truth.
+  agree with the same tests on the truth (the aim test also with the targets carried along with
+  the estimate's root, which takes the root's drift out).
 
 Every array follows the project's conventions: bones in ``BONES`` order, joints in ``JOINTS``
 order, quaternions unit (w, x, y, z), world metres, Z up. Frame-based figures (mm per frame)
@@ -649,6 +650,17 @@ def summarize(
         )
         for seq in (est, truth)
     )
+    # The same targets carried along with the estimate's root (root aligned per frame, as the
+    # joint position error): the aim test of the arm's rotations without the root's drift.
+    target_aligned = target + (est.p_world_joint[:, 0] - truth.p_world_joint[:, 0])
+    g_est_aligned = arm_tests(
+        est.q_world_bone,
+        est.p_world_joint,
+        target_aligned,
+        side=gp.laser_arm,
+        straight_dot=gp.straight_dot,
+        aimed_dot=gp.aimed_dot,
+    )
 
     report = {
         "frames": n,
@@ -692,6 +704,9 @@ def summarize(
             "targets": target_kind,
             "straight": _agreement_dict(game_agreement(g_est.straight, g_true.straight)),
             "aimed": _agreement_dict(game_agreement(g_est.aimed, g_true.aimed)),
+            "aimed_root_aligned": _agreement_dict(
+                game_agreement(g_est_aligned.aimed, g_true.aimed)
+            ),
             "hit": _agreement_dict(game_agreement(g_est.hit, g_true.hit)),
         },
     }
