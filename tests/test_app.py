@@ -283,6 +283,8 @@ def test_whole_session_on_the_demo_performer(target, tmp_path):
         for pose, t in demo.calibration_times().items():
             assert sampled[pose] == pytest.approx(t, abs=STEP_S)
         app.press("R")
+        app.frame()
+        assert app.hud_state.notice.startswith("recording to ")
         rows = []
         while clock.now_s() < demo.loop_start_s + demo.period_s:
             app.frame()
@@ -390,6 +392,9 @@ def test_silent_sensor_is_stale_and_keeps_its_last_rotation(session, target, tmp
         run_until(app, clock, 16.0 + cfg.sensors.stale_after_s + STEP_S + 1e-6)
         assert app.stale[i] and app.stale.sum() == 1
         assert app.hud_state.sensors[i].stale and app.hud_state.sensors[i].name == f"{ch} forearm_r"
+        # Said once, as a message and the HUD's notice.
+        assert app.messages.count("sensor forearm_r silent") == 1
+        assert app.hud_state.notice == "sensor forearm_r silent"
         q_frozen = app.pose.q_world_bone[i].copy()
         q_other = app.pose.q_world_bone.copy()
         run_until(app, clock, 16.8)
@@ -526,8 +531,9 @@ def test_pause_stops_the_wizard_countdown_and_the_demo_performer(target, tmp_pat
         left = app.wizard_state.seconds_left
         app.press("P")
         run_until(app, clock, 4.0)
-        assert app.paused and app.hud_state.paused
+        assert app.paused and app.hud_state.paused and app.hud_state.notice == "paused"
         assert app.wizard_state.seconds_left == pytest.approx(left, abs=1e-6)
+        assert app.wizard_time_s == pytest.approx(1.0, abs=1e-6)  # stands at the press
         assert not app.stale.any()
         pos = demo.status()[0].position_s
         run_until(app, clock, 6.0)

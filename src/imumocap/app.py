@@ -239,8 +239,10 @@ class App:
         self._notice = ""
         self._notice_until_s = -math.inf
         self._messages_seen = 0
-        #: Seconds spent paused so far: the wizard runs on ``now_s - _paused_s``.
+        #: Seconds spent in finished pauses, and when the current pause began (app clock): the
+        #: wizard runs on the app clock minus the time spent paused (see :meth:`_wizard_now`).
         self._paused_s = 0.0
+        self._pause_start_s = 0.0
         self.recorder: Any = None
         self._remove_listener: Callable[[], None] | None = None
 
@@ -320,8 +322,6 @@ class App:
             self._t0_s = now_s
             if self._start_wizard:
                 self._begin_wizard(now_s, heading_only=False)
-        elif self.paused:
-            self._paused_s += dt_s
         stage = self.stats.stage_s
 
         self._stage_input(now_s)  # 1
@@ -389,12 +389,16 @@ class App:
 
     @property
     def wizard_time_s(self) -> float:
-        """The wizard's clock: the app clock minus the time spent paused (P stops countdowns)."""
-        return self.clock.now_s() - self._paused_s
+        """The wizard's clock now: the app clock minus the time spent paused (P stops it)."""
+        return self._wizard_now(self.clock.now_s())
+
+    def _wizard_now(self, now_s: float) -> float:
+        paused = self._paused_s + (now_s - self._pause_start_s if self.paused else 0.0)
+        return now_s - paused
 
     def _begin_wizard(self, now_s: float, heading_only: bool) -> None:
         """Start a wizard run now; a source that can (the demo performer) performs its poses."""
-        t_wiz = now_s - self._paused_s
+        t_wiz = self._wizard_now(now_s)
         if heading_only:
             self.wizard.start_heading_only(t_wiz)
         else:
@@ -421,6 +425,10 @@ class App:
             else:
                 self.stop_recording()
         elif name == "pause":
+            if self.paused:
+                self._paused_s += now_s - self._pause_start_s
+            else:
+                self._pause_start_s = now_s
             self.paused = not self.paused
             self.messages.append("paused" if self.paused else "resumed")
             freeze = getattr(self.source, "set_paused", None)
@@ -436,8 +444,8 @@ class App:
     def _start_run(self, run: ScheduledRun, now_s: float) -> None:
         assert self._t0_s is not None
         # Recorded instants on the wizard's clock (the same as the app's until P is pressed).
-        t_wiz = now_s - self._paused_s
-        times = [self._t0_s + t - self._paused_s for t in run.sample_times_s]
+        t_wiz = self._wizard_now(now_s)
+        times = [self._t0_s + t - (now_s - t_wiz) for t in run.sample_times_s]
         if run.kind == "heading":
             if self.wizard.calibration is None:
                 self.messages.append("recorded heading-only recalibration skipped: not calibrated")
@@ -488,11 +496,11 @@ class App:
             for i, r in enumerate(self._remaps):
                 if r is not None:
                     q_ref[i] = r.apply(q_ref[i])
-        paused_s = self._paused_s
+        behind_s = now_s - self._wizard_now(now_s)  # time spent paused
         if not self.paused:  # paused: the countdown stands still and nothing is sampled
-            self.wizard_state = self.wizard.update(now_s - paused_s, q_ref, self.valid)
+            self.wizard_state = self.wizard.update(now_s - behind_s, q_ref, self.valid)
         for kind, name, t_wiz in self.wizard.pop_events():
-            ev = (kind, name, t_wiz + paused_s)  # back on the app clock
+            ev = (kind, name, t_wiz + behind_s)  # back on the app clock
             self.wizard_events.append(ev)
             if self.recorder is not None:
                 self.recorder.add_wizard_event(ev)
