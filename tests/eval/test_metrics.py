@@ -486,3 +486,14 @@ def test_summary_picks_the_slide_metric_of_the_contact_model(rocker_walk):
     assert ankle["foot_slide_mm_per_frame"]["planted"] == fs["planted_ankle"]
     with pytest.raises(ValueError, match="skeleton"):
         m.summarize(seq, seq, fps=30.0, solver=params)
+
+
+def test_aim_agreement_with_targets_carried_along_ignores_root_drift(truth):
+    """A root that drifts 1 cm per frame sideways breaks the world-frame aim test but not the
+    one with the targets carried along with the estimate's root."""
+    n = len(truth)
+    shift = (np.arange(n)[:, None] * np.array([0.01, 0.0, 0.0]))[:, None, :]
+    est = PoseSequence(truth.t_s, truth.q_world_bone, truth.p_world_joint + shift, truth.planted)
+    g = m.summarize(est, truth)["game"]
+    assert g["aimed_root_aligned"]["accuracy"] == 1.0
+    assert g["aimed"]["accuracy"] < 0.9

@@ -168,7 +168,8 @@ def table(report: dict[str, Any]) -> str:
         lines.append(
             f"  game agreement ({game['laser_arm']} arm, {game['targets']} targets): straight "
             f"{_fmt(game['straight']['accuracy'] * 100, '.1f')} %, aimed "
-            f"{_fmt(game['aimed']['accuracy'] * 100, '.1f')} %"
+            f"{_fmt(game['aimed']['accuracy'] * 100, '.1f')} % (targets carried with the root "
+            f"{_fmt(game['aimed_root_aligned']['accuracy'] * 100, '.1f')} %)"
         )
     return "\n".join(lines)
 
