@@ -555,3 +555,27 @@ def test_pause_stops_the_wizard_countdown_and_the_demo_performer(target, tmp_pat
         assert "paused" in app.messages and "resumed" in app.messages
     finally:
         app.close()
+
+
+@pytest.mark.gl
+def test_pause_during_a_replayed_calibration_keeps_the_recorded_instants(session, target, tmp_path):
+    """A replay plays on while paused, so the wizard keeps sampling at the recording's instants."""
+    cfg, sim, rec = session.cfg, session.sim, session.rec
+    from imumocap.calibration.wizard import ScheduledRun
+
+    origin = float(rec.t_s.min())
+    run = ScheduledRun("full", 0.0, tuple(t - origin for t in sim.calibration_times()))
+    app, clock, source = make_app(cfg, rec, target, tmp_path, schedule=[run])
+    try:
+        run_until(app, clock, 2.0)
+        app.press("P")
+        run_until(app, clock, 6.0)
+        app.press("P")
+        run_until(app, clock, 13.0)
+        samples = [t for kind, _n, t in app.wizard_events if kind == "sample"]
+        np.testing.assert_allclose(
+            np.array(samples) + source.origin_s, sim.calibration_times(), atol=STEP_S + 1e-9
+        )
+        assert app.tracking
+    finally:
+        app.close()

@@ -20,7 +20,8 @@ One frame (:meth:`App.frame`) is, always in this order:
    keeps its last rotation, so one silent sensor freezes one limb, not the avatar. While
    paused the pose freezes and the wizard's countdown stands still (the wizard runs on the app
    clock minus the time spent paused); a source with ``set_paused(paused, now_s)`` (the demo
-   performer) freezes with it, so a paused calibration stays in step.
+   performer) freezes with it, so a paused calibration stays in step. A replay plays on while
+   paused, so there the wizard keeps the recording's instants.
 4. **Outputs**: every callable in :attr:`App.outputs` gets ``(pose, t_s)``, ``t_s`` seconds since
    the first frame (e.g. ``VMCSender(app.skeleton, host, port).send``).
 5. **Game step** (Eq. 11-13), only while tracking and not paused.
@@ -213,6 +214,11 @@ class App:
             pump_source = callable(getattr(source, "pump", None))
         if pump_source:
             self._pump = source.pump
+        #: P stops the wizard's countdown, except on a pumped source that cannot freeze (replay:
+        #: the recording plays on, so the wizard keeps the recording's instants).
+        self._pause_stops_wizard = self._pump is None or callable(
+            getattr(source, "set_paused", None)
+        )
 
         self.wizard = Wizard(config.calibration, calibration=calibration)
         self._schedule = sorted(schedule or (), key=lambda r: r.start_s)
@@ -393,8 +399,8 @@ class App:
         return self._wizard_now(self.clock.now_s())
 
     def _wizard_now(self, now_s: float) -> float:
-        paused = self._paused_s + (now_s - self._pause_start_s if self.paused else 0.0)
-        return now_s - paused
+        current = now_s - self._pause_start_s if self.paused else 0.0
+        return now_s - (self._paused_s + current if self._pause_stops_wizard else 0.0)
 
     def _begin_wizard(self, now_s: float, heading_only: bool) -> None:
         """Start a wizard run now; a source that can (the demo performer) performs its poses."""
@@ -497,7 +503,7 @@ class App:
                 if r is not None:
                     q_ref[i] = r.apply(q_ref[i])
         behind_s = now_s - self._wizard_now(now_s)  # time spent paused
-        if not self.paused:  # paused: the countdown stands still and nothing is sampled
+        if not (self.paused and self._pause_stops_wizard):  # paused: the countdown stands still
             self.wizard_state = self.wizard.update(now_s - behind_s, q_ref, self.valid)
         for kind, name, t_wiz in self.wizard.pop_events():
             ev = (kind, name, t_wiz + behind_s)  # back on the app clock
