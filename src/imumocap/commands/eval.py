@@ -4,7 +4,9 @@ The solver uses the truth rig's proportions (``skeleton_from_rig`` for DeepMimic
 file's own offsets for a BVH), so the errors measure tracking, not body shape. The truth's place
 on the recording's clock comes from the ``REC.truth.json`` side file that ``imumocap simulate``
 writes, else ``--truth-start``, else where the default simulation puts it (13.25 s after the
-first sample). Prints a table, and writes a JSON report and a PNG of error over time.
+first sample). Prints a table headed by the calibration and solver options used (from
+``--config``, else the shipped defaults), and writes a JSON report and a PNG of error over time.
+With ``solver.contact: rocker`` the foot slide is the rolling foot's floor-contact slip.
 """
 
 from __future__ import annotations

@@ -662,7 +662,7 @@ def summarize(
         aimed_dot=gp.aimed_dot,
     )
 
-    report = {
+    report: dict[str, Any] = {
         "frames": n,
         "duration_s": float(truth.t_s[-1] - truth.t_s[0]),
         "fps": float(fps),
