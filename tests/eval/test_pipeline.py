@@ -236,3 +236,17 @@ def test_pose_readings_window_zero_is_the_resampled_reading(walk):
         np.testing.assert_allclose(
             got[name], pipeline.resample_channels(streams, np.array([t]))[0], atol=0.0
         )
+
+
+def test_bow_configuration_on_a_recording_without_the_bow_is_a_clear_error(walk, rig):
+    import dataclasses
+
+    from imumocap.calibration.params import CalibrationParams
+
+    rec = simulate(walk, ErrorModel.off()).to_recording()
+    cfg = dataclasses.replace(Config(), calibration=CalibrationParams(use_bow=True))
+    with pytest.raises(ImuMocapError, match=r"no bow pose .*use_bow"):
+        pipeline.solve_stream(rec, cfg, rig)
+    # times given by hand are taken as given: the calibration then finds no bow in them
+    with pytest.raises(ImuMocapError, match="did not rotate between attention and bow"):
+        pipeline.solve_stream(rec, cfg, rig, calibration_times=[4.0, 8.0, 10.0, 12.0])

@@ -128,6 +128,18 @@ def calibration_instants(
         from_events = rec.calibration_times()
         if all(n in from_events for n in names):
             times, source = {n: from_events[n] for n in names}, "events"
+        elif from_events:
+            missing = [n for n in names if n not in from_events]
+            hint = (
+                " (the configuration has calibration.use_bow: true; the recording was made "
+                "without the bow)"
+                if missing == ["bow"]
+                else ""
+            )
+            raise PipelineError(
+                f"the recording's calibration events have no {', '.join(missing)} pose{hint}; "
+                "give --calibration-times or a matching --config"
+            )
         else:
             t0 = float(np.min(rec.t_s)) if len(rec) else 0.0
             times = {n: t0 + (k + 1) * params.countdown_s for k, n in enumerate(names)}
