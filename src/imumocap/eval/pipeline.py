@@ -128,7 +128,7 @@ def calibration_instants(
         from_events = rec.calibration_times()
         if all(n in from_events for n in names):
             times, source = {n: from_events[n] for n in names}, "events"
-        elif from_events:
+        elif "attention" in from_events:  # a wizard run, but not the one configured
             missing = [n for n in names if n not in from_events]
             hint = (
                 " (the configuration has calibration.use_bow: true; the recording was made "
