@@ -59,3 +59,11 @@ def test_save_then_load_round_trips(tmp_path):
     config.save(cfg, out)
     assert config.load(out) == cfg
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
+
+
+def test_shipped_accurate_profile_loads_with_bow_and_rocker():
+    cfg = config.load(config.default_config_path().with_name("accurate.yaml"))
+    assert cfg.calibration.use_bow
+    assert cfg.solver.contact == "rocker"
+    # everything else as the shipped defaults
+    assert cfg.channels == config.Config().channels
