@@ -44,3 +44,32 @@ def test_version(capsys):
         cli.main(["--version"])
     assert info.value.code == 0
     assert "imumocap" in capsys.readouterr().out
+
+
+def test_config_before_the_command_reaches_it(tmp_path, capsys):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("schema_version: 1\nsolver: {planted_epsilon_m: -1}\n")
+    rec = tmp_path / "x.csv"
+    rec.write_text("t_s,channel,qw,qx,qy,qz\n0.0,13,1,0,0,0\n")
+    for argv in (
+        ["--config", str(bad), "config"],
+        ["--config", str(bad), "export", str(rec), "--csv", str(tmp_path / "o.csv")],
+    ):
+        assert cli.main(argv) == 2
+        assert "solver.planted_epsilon_m" in capsys.readouterr().err
+
+
+def test_user_warnings_are_one_line(tmp_path, capsys):
+    import warnings
+
+    from imumocap.io.recording import RecordingWarning
+
+    def warn(_args):
+        warnings.warn("skipped 12 damaged bytes at the end", RecordingWarning, stacklevel=1)
+        return 0
+
+    with warnings.catch_warnings():
+        warnings.showwarning = cli._one_line_warning
+        warn(None)
+    err = capsys.readouterr().err
+    assert err == "imumocap: warning: skipped 12 damaged bytes at the end\n"

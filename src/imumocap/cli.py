@@ -13,6 +13,7 @@ import importlib
 import pkgutil
 import re
 import sys
+import warnings
 from collections.abc import Sequence
 
 from imumocap import __version__, commands
@@ -30,6 +31,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--version", action="version", version=f"imumocap {__version__}")
     parser.add_argument("--debug", action="store_true", help="show tracebacks for errors")
+    parser.add_argument(
+        "--config",
+        dest="global_config",
+        metavar="FILE",
+        help="configuration file for the command (same as the command's own --config)",
+    )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for info in sorted(pkgutil.iter_modules(commands.__path__), key=lambda m: m.name):
         if info.name.startswith("_"):
@@ -60,11 +67,24 @@ def _plain_text(parser: argparse.ArgumentParser) -> None:
             action.help = _plain(action.help)
 
 
+def _first_positional(args: list[str]) -> str | None:
+    """The first word that is not an option of the main parser (nor ``--config``'s value)."""
+    skip = False
+    for a in args:
+        if skip:
+            skip = False
+        elif a == "--config":
+            skip = True
+        elif not a.startswith("-"):
+            return a
+    return None
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args_list = list(sys.argv[1:] if argv is None else argv)
     parser = build_parser()
     known = set(parser._subparsers._group_actions[0].choices)  # type: ignore[union-attr]
-    first = next((a for a in args_list if not a.startswith("-")), None)
+    first = _first_positional(args_list)
     if (
         first is None
         and DEFAULT_COMMAND in known
@@ -75,6 +95,26 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return 0
+    if args.global_config is not None:
+        if getattr(args, "config", None) is None and hasattr(args, "config"):
+            args.config = args.global_config
+        elif not hasattr(args, "config") and args.command != "config":
+            parser.error(f"{args.command} takes no configuration file")
+    with warnings.catch_warnings():
+        if not args.debug:
+            warnings.showwarning = _one_line_warning
+        return _run(args)
+
+
+def _one_line_warning(message, category, filename, lineno, file=None, line=None):  # type: ignore[no-untyped-def]
+    """Warnings meant for the user (imumocap's own) as one line, without a source location."""
+    if category.__module__.startswith("imumocap"):
+        print(f"imumocap: warning: {message}", file=sys.stderr)
+    else:
+        print(f"imumocap: warning: {category.__name__}: {message}", file=sys.stderr)
+
+
+def _run(args: argparse.Namespace) -> int:
     try:
         return int(args.func(args) or 0)
     except ImuMocapError as e:

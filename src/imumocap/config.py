@@ -75,12 +75,12 @@ class Config:
         missing = [b for b in BONES if b not in self.channels]
         unknown = [b for b in self.channels if b not in BONES]
         if unknown:
-            raise ValueError(f"unknown bone(s) {unknown}; bones are {list(BONES)}")
+            raise _KeyError("channels", f"unknown bone(s) {unknown}; bones are {list(BONES)}")
         if missing:
-            raise ValueError(f"no channel for bone(s) {missing}")
+            raise _KeyError("channels", f"no channel for bone(s) {missing}")
         values = list(self.channels.values())
         if len(set(values)) != len(values):
-            raise ValueError(f"two bones share a channel: {self.channels}")
+            raise _KeyError("channels", f"two bones share a channel: {self.channels}")
 
     def channel_to_bone(self) -> dict[int, str]:
         return {ch: bone for bone, ch in self.channels.items()}

@@ -33,7 +33,8 @@ its ``gamma`` equal to our ``psi``, Eq. 1 aside). Eq. 2-3 remove the final atten
 facing frame. Eq. 4 appends the imported model's bone offset: ``q_world_bone = q1 q_import``
 (identity for built-in meshes; the paper writes ``q_t`` for this offset, a typo).
 
-Options beyond the paper (defaults are the paper's; docs/calibration.md, "Imperfect poses"):
+Options beyond the paper (docs/calibration.md, "Imperfect poses"; the shipped defaults take the
+three below, which change no pose schedule; the paper's are ``final``, ``first``, ``tpose_first``):
 ``initial_offset: mean`` takes ``q0`` as the rotation average of the first and final attention
 readings and ``heading_reference: mean`` measures the swings from it (two independently held
 poses: half the variance of one pose's error); ``heading_pose: largest_swing`` takes each bone's

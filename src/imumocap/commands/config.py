@@ -16,6 +16,6 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
 
 
 def run(args: argparse.Namespace) -> int:
-    cfg = config_mod.load(args.file)
+    cfg = config_mod.load(args.file or getattr(args, "global_config", None))
     print(yaml.safe_dump(config_mod.to_mapping(cfg), sort_keys=False), end="")
     return 0
