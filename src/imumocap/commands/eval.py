@@ -123,6 +123,23 @@ def _fmt(x: Any, spec: str = ".2f") -> str:
     return format(x, spec)
 
 
+def _truth_line(truth: dict[str, Any] | None) -> str:
+    """Which truth the recording is scored against, and where its start came from."""
+    if not truth:
+        return "  truth: (unknown)"
+    src = truth.get("start_from")
+    where = {
+        "option": "--truth-start",
+        "side file": "the simulation's truth file",
+        "default": "ASSUMED: the end of the default calibration schedule; give --truth-start "
+        "if the motion started elsewhere",
+    }.get(src, str(src))
+    return (
+        f"  truth: {truth.get('motion')} x{truth.get('loop', 1)}, motion starts at "
+        f"{float(truth.get('start_s', float('nan'))):.2f} s ({where})"
+    )
+
+
 def table(report: dict[str, Any]) -> str:
     """The printed summary of one report."""
     ori = report["orientation_deg"]
@@ -131,6 +148,7 @@ def table(report: dict[str, Any]) -> str:
         f"at {report['fps']:g} Hz (calibration: {report['calibration']['source']})",
         f"  options: {pipeline.options_line(report['options'])}"
         + (f" (config {report['config']})" if report.get("config") else " (defaults)"),
+        _truth_line(report.get("truth")),
         f"  {'bone':<12} {'mean deg':>9} {'rms':>7} {'p95':>7} {'max':>7}",
     ]
     for b in BONES:
