@@ -392,6 +392,7 @@ def test_silent_sensor_is_stale_and_keeps_its_last_rotation(session, target, tmp
         run_until(app, clock, 16.0 + cfg.sensors.stale_after_s + STEP_S + 1e-6)
         assert app.stale[i] and app.stale.sum() == 1
         assert app.hud_state.sensors[i].stale and app.hud_state.sensors[i].name == f"{ch} forearm_r"
+        assert app.hud_state.sensors[i].rate_hz == 0.0  # its old rate is not shown as current
         # Said once, as a message and the HUD's notice.
         assert app.messages.count("sensor forearm_r silent") == 1
         assert app.hud_state.notice == "sensor forearm_r silent"

@@ -567,7 +567,8 @@ class App:
         if refresh or len(rows) != N_BONES or tuple(r.stale for r in rows) != stale_now:
             stats = self._snapshot_stats
             rows = tuple(
-                SensorRow(f"{ch} {bone}", float(stats[slot].rate_hz), bool(st))
+                # A stale channel's last rate is history, not its rate now: show 0 Hz.
+                SensorRow(f"{ch} {bone}", 0.0 if st else float(stats[slot].rate_hz), bool(st))
                 for ch, bone, slot, st in zip(
                     self._channels, BONES, self._slot, stale_now, strict=True
                 )
