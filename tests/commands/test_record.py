@@ -231,3 +231,114 @@ def test_default_config_records_the_demo_performer(tmp_path: Path) -> None:
     assert rec.channels() == [13, 14, 15, 16, 17, 18, 19, 20, 21, 22]
     # The demo performer streams at about 100 Hz per channel.
     assert 60 <= len(rec.samples_for(13)) <= 140
+
+
+@pytest.mark.parametrize(
+    "url, says",
+    [("{tmp}/ttyNOPE", "cannot open"), ("yostsim://bogus", "unknown device 'bogus'")],
+)
+def test_a_port_that_cannot_open_is_a_device_error_and_leaves_no_file(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], url: str, says: str
+) -> None:
+    out = tmp_path / "y.imurec"
+    argv = ["record", str(out), "--duration", "1", "--quiet", "--url", url.format(tmp=tmp_path)]
+    assert cli.main(argv) == 3
+    captured = capsys.readouterr()
+    assert captured.err.startswith("imumocap: error: cannot open ") and says in captured.err
+    assert captured.err.count("\n") == 1 and "done:" not in captured.out
+    assert not out.exists()
+
+
+def test_a_configured_port_on_a_missing_device_is_a_device_error(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    cfg = tmp_path / "c.yaml"
+    cfg.write_text(
+        f"schema_version: 1\nsensors:\n  source: ports\n  ports:\n    - url: {tmp_path}/ttyGONE\n"
+        "      protocol: line\n      channel: 13\n"
+    )
+    out = tmp_path / "c.csv"
+    argv = ["record", str(out), "--config", str(cfg), "--duration", "0.5", "--quiet"]
+    assert cli.main(argv) == 3
+    err = capsys.readouterr().err
+    assert f"cannot open {tmp_path}/ttyGONE" in err and err.count("\n") == 1
+    assert not out.exists()
+
+
+class TwoPortSource(SyntheticSource):
+    """Port 0 streams channel 13 throughout; port 1 fails, before or after it opened."""
+
+    def __init__(self, second_opened: bool) -> None:
+        super().__init__(channels=(13, 14))
+        self.second = "streaming" if second_opened else "connecting"
+        self.second_opened = second_opened
+
+    def status(self):
+        from imumocap.sensors.reader import PortStatus
+
+        return (
+            PortStatus("a://", "line", "streaming", bytes_in=100),
+            PortStatus("b://", "line", self.second, error="" if self.second != "error" else "gone"),
+        )
+
+
+@pytest.mark.parametrize("second_opened", [True, False])
+def test_a_failing_port_does_not_stop_the_others_and_is_reported_at_the_end(
+    tmp_path: Path, second_opened: bool
+) -> None:
+    src = TwoPortSource(second_opened)
+    now = [0.0]
+
+    def sleep(dt: float) -> None:
+        now[0] += dt
+        src.writers[0].publish((1.0, 0.0, 0.0, 0.0), round(now[0] * 1e9))
+        if now[0] >= 0.5:
+            src.second = "error"
+
+    out = tmp_path / "two.imurec"
+    summary = record_cmd.record(
+        src, Recorder(out, start_ns=0), 1.0, clock=lambda: now[0], sleep=sleep
+    )
+    assert summary.port_errors == (("b://", "gone", second_opened),)
+    assert summary.per_channel[13] >= 9 and summary.per_channel[14] == 0
+    o, e = io.StringIO(), io.StringIO()
+    assert record_cmd.report(summary, o, e) == 0  # samples arrived: not an error
+    assert (
+        o.getvalue().startswith("done: ") and e.getvalue() == "imumocap: warning: port b://: gone\n"
+    )
+    assert len(read_recording(out)) == summary.samples
+
+
+def test_no_samples_without_a_port_error_warns_and_removes_the_empty_file(tmp_path: Path) -> None:
+    src = SyntheticSource()
+    now = [0.0]
+
+    def sleep(dt: float) -> None:
+        now[0] += dt
+
+    out = tmp_path / "none.imurec"
+    summary = record_cmd.record(src, Recorder(out), 0.3, clock=lambda: now[0], sleep=sleep)
+    assert summary.samples == 0 and out.exists()
+    o, e = io.StringIO(), io.StringIO()
+    assert record_cmd.report(summary, o, e) == 0
+    assert "nothing written" in o.getvalue() and "no samples arrived" in e.getvalue()
+    assert not out.exists()
+
+
+def test_no_samples_from_a_port_that_never_opened_raises_device_error(tmp_path: Path) -> None:
+    from imumocap.errors import DeviceError
+    from imumocap.sensors.reader import PortStatus
+
+    src = SyntheticSource()
+    dead = PortStatus("b://", "line", "error", error="cannot open b://: no such device")
+    src.status = lambda: (dead,)  # type: ignore[method-assign]
+    now = [0.0]
+
+    def sleep(dt: float) -> None:
+        now[0] += dt
+
+    out = tmp_path / "dead.imurec"
+    summary = record_cmd.record(src, Recorder(out), 0.3, clock=lambda: now[0], sleep=sleep)
+    with pytest.raises(DeviceError, match=r"^cannot open b://: no such device; nothing recorded$"):
+        record_cmd.report(summary, io.StringIO(), io.StringIO())
+    assert not out.exists()

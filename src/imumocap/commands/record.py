@@ -4,7 +4,9 @@ The sensors are the configured ports (``sensors.source: ports``) or one port giv
 ``--url`` (a device path or pyserial URL, e.g. the built-in simulator
 ``yostsim://dongle?sensors=10``). Recording runs for ``--duration`` seconds or until Ctrl-C
 (or SIGTERM); either way the file is closed cleanly. Once a second a status line shows each
-channel's rate. The native format (``.imurec``) keeps every sample plus port disconnect and
+channel's rate. If no sample arrives because a port could not be opened, the command says why
+(the port's own error), removes the empty file and exits with the device error code; a port
+that fails later while others stream is reported when the recording ends. The native format (``.imurec``) keeps every sample plus port disconnect and
 reconnect events; ``--format csv`` (or an ``OUT.csv``) writes the CSV stream format instead.
 """
 
@@ -24,7 +26,7 @@ from typing import Any, NamedTuple, TextIO
 
 from imumocap import config as config_mod
 from imumocap.bones import BONES
-from imumocap.errors import ConfigError
+from imumocap.errors import ConfigError, DeviceError
 from imumocap.io.csvstream import CsvRecorder
 from imumocap.io.recording import EVENT_DISCONNECT, EVENT_RECONNECT, Recorder
 
@@ -158,6 +160,8 @@ class RecordSummary(NamedTuple):
     duration_s: float
     interrupted: bool
     events: int
+    #: Ports that reported an error: (url, last error text, whether the port ever streamed).
+    port_errors: tuple[tuple[str, str, bool], ...] = ()
 
 
 def format_status(elapsed_s: float, snapshot: Any, written: int) -> str:
@@ -193,6 +197,7 @@ def record(
     events = 0
     tty = bool(stream is not None and getattr(stream, "isatty", lambda: False)())
     states: dict[int, str] = {}
+    seen = _PortLog()
     try:
         source.start()
         next_status = t_start + STATUS_PERIOD_S
@@ -203,7 +208,7 @@ def record(
             if stop is not None and stop.is_set():
                 interrupted = True
                 break
-            events += _port_events(source, recorder, states)
+            events += _port_events(source, recorder, states, seen)
             if stream is not None and now >= next_status:
                 line = format_status(
                     now - t_start, source.buffer.snapshot(), recorder.samples_written
@@ -215,6 +220,8 @@ def record(
             if duration_s is not None:
                 wait = min(wait, max(0.0, t_start + duration_s - now))
             sleep(wait)
+        # A last look: an open that failed since the last poll is still reported.
+        events += _port_events(source, recorder, states, seen)
     except KeyboardInterrupt:
         interrupted = True
     finally:
@@ -231,11 +238,38 @@ def record(
         for ch, st in zip(source.buffer.channels, source.buffer.snapshot().stats, strict=True)
     }
     return RecordSummary(
-        recorder.path, recorder.samples_written, counts, elapsed, interrupted, events
+        recorder.path,
+        recorder.samples_written,
+        counts,
+        elapsed,
+        interrupted,
+        events,
+        seen.errors(),
     )
 
 
-def _port_events(source: Any, recorder: Recorder, states: dict[int, str]) -> int:
+class _PortLog:
+    """Per port (by index): its url, last error text and whether it was ever seen open."""
+
+    def __init__(self) -> None:
+        self.url: dict[int, str] = {}
+        self.error: dict[int, str] = {}
+        self.opened: set[int] = set()
+
+    def note(self, i: int, url: str, st: Any) -> None:
+        self.url[i] = url
+        if st.state == "streaming" or int(getattr(st, "bytes_in", 0) or 0) > 0:
+            self.opened.add(i)
+        if st.state == "error":
+            self.error[i] = str(getattr(st, "error", "") or "failed (no reason given)")
+
+    def errors(self) -> tuple[tuple[str, str, bool], ...]:
+        return tuple((self.url[i], e, i in self.opened) for i, e in sorted(self.error.items()))
+
+
+def _port_events(
+    source: Any, recorder: Recorder, states: dict[int, str], seen: _PortLog | None = None
+) -> int:
     """Record ``disconnect`` / ``reconnect`` when a port enters or leaves the error state."""
     n = 0
     try:
@@ -249,6 +283,8 @@ def _port_events(source: Any, recorder: Recorder, states: dict[int, str]) -> int
         before = states.get(i)
         states[i] = state
         url = getattr(st, "url", str(i))
+        if seen is not None:
+            seen.note(i, str(url), st)
         if state == "error" and before != "error":
             recorder.add_event(EVENT_DISCONNECT, port=url, reason=getattr(st, "error", ""))
             n += 1
@@ -299,11 +335,37 @@ def run(args: argparse.Namespace) -> int:
     finally:
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
+    return report(summary)
+
+
+def report(summary: RecordSummary, out: TextIO | None = None, err: TextIO | None = None) -> int:
+    """Print the outcome of a recording; remove the file if it holds no sample.
+
+    Returns 0, or raises :class:`~imumocap.errors.DeviceError` with the port's own error
+    when no sample arrived and a port could not be opened.
+    """
+    out = sys.stdout if out is None else out
+    err = sys.stderr if err is None else err
+    if summary.samples == 0:
+        # An empty file is worse than none: it looks like a recording and replays as nothing.
+        try:
+            summary.path.unlink()
+        except OSError:
+            pass
+        failed = [e for _url, e, opened in summary.port_errors if not opened]
+        if failed:
+            more = f" (and {len(failed) - 1} more port(s) failed)" if len(failed) > 1 else ""
+            raise DeviceError(f"{failed[0]}{more}; nothing recorded")
+        how = "stopped" if summary.interrupted else "done"
+        print(f"{how}: no samples in {summary.duration_s:.1f} s; nothing written", file=out)
+        print("imumocap: warning: no samples arrived (check the port and ids)", file=err)
+        return 0
     per = ", ".join(f"{ch}:{n}" for ch, n in summary.per_channel.items())
     how = "stopped" if summary.interrupted else "done"
     print(
-        f"{how}: {summary.samples} samples in {summary.duration_s:.1f} s to {summary.path} ({per})"
+        f"{how}: {summary.samples} samples in {summary.duration_s:.1f} s to {summary.path} ({per})",
+        file=out,
     )
-    if summary.samples == 0:
-        print("imumocap: warning: no samples arrived (check the port and ids)", file=sys.stderr)
+    for url, error, _opened in summary.port_errors:
+        print(f"imumocap: warning: port {url}: {error}", file=err)
     return 0
