@@ -43,7 +43,7 @@ def build_parser() -> argparse.ArgumentParser:
             continue
         module = importlib.import_module(f"{commands.__name__}.{info.name}")
         module.register(sub)
-    for command in sub.choices.values():
+    for command in sub.choices.values():  # every subcommand's help as plain text
         _plain_text(command)
     return parser
 
@@ -83,7 +83,7 @@ def _first_positional(args: list[str]) -> str | None:
 def main(argv: Sequence[str] | None = None) -> int:
     args_list = list(sys.argv[1:] if argv is None else argv)
     parser = build_parser()
-    known = set(parser._subparsers._group_actions[0].choices)  # type: ignore[union-attr]
+    known = set(_subcommands(parser))
     first = _first_positional(args_list)
     if (
         first is None
@@ -106,7 +106,21 @@ def main(argv: Sequence[str] | None = None) -> int:
         return _run(args)
 
 
-def _one_line_warning(message, category, filename, lineno, file=None, line=None):  # type: ignore[no-untyped-def]
+def _subcommands(parser: argparse.ArgumentParser) -> dict[str, argparse.ArgumentParser]:
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            return dict(action.choices)
+    return {}
+
+
+def _one_line_warning(
+    message: Warning | str,
+    category: type[Warning],
+    filename: str,
+    lineno: int,
+    file: object = None,
+    line: str | None = None,
+) -> None:
     """Warnings meant for the user (imumocap's own) as one line, without a source location."""
     if category.__module__.startswith("imumocap"):
         print(f"imumocap: warning: {message}", file=sys.stderr)

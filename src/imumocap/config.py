@@ -142,7 +142,10 @@ def _convert(tp: Any, value: Any, key: str) -> Any:
         elif origin is tuple:
             if len(value) != len(args):
                 raise ValueError(f"expected a list of {len(args)} values, got {len(value)}")
-            items = [_convert(a, v, f"{key}[{i}]") for i, (a, v) in enumerate(zip(args, value))]
+            items = [
+                _convert(a, v, f"{key}[{i}]")
+                for i, (a, v) in enumerate(zip(args, value, strict=True))
+            ]
         else:
             items = [_convert(args[0], v, f"{key}[{i}]") for i, v in enumerate(value)]
         return tuple(items) if origin is tuple else items

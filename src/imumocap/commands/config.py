@@ -9,7 +9,7 @@ import yaml
 from imumocap import config as config_mod
 
 
-def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("config", help="check a configuration file and print what it resolves to")
     p.add_argument("file", nargs="?", help="YAML file (default: the shipped config)")
     p.set_defaults(func=run)

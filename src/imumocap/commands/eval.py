@@ -127,7 +127,7 @@ def _truth_line(truth: dict[str, Any] | None) -> str:
     """Which truth the recording is scored against, and where its start came from."""
     if not truth:
         return "  truth: (unknown)"
-    src = truth.get("start_from")
+    src = str(truth.get("start_from"))
     where = {
         "option": "--truth-start",
         "side file": "the simulation's truth file",

@@ -171,7 +171,7 @@ def to_matrix(q: ArrayLike) -> Array:
         ),
         axis=-1,
     )  # fmt: skip
-    return m.reshape(arr.shape[:-1] + (3, 3))
+    return m.reshape((*arr.shape[:-1], 3, 3))
 
 
 def from_matrix(m: ArrayLike) -> Array:
@@ -209,7 +209,7 @@ def from_matrix(m: ArrayLike) -> Array:
                 (s[:, 1, 0] - s[:, 0, 1], s[:, 0, 2] + s[:, 2, 0], s[:, 1, 2] + s[:, 2, 1], t), 1
             )
         out[sel] = q * (0.5 / np.sqrt(t))[:, None]
-    return canonical(out / np.linalg.norm(out, axis=1, keepdims=True)).reshape(shape + (4,))
+    return canonical(out / np.linalg.norm(out, axis=1, keepdims=True)).reshape((*shape, 4))
 
 
 def slerp(q0: ArrayLike, q1: ArrayLike, t: ArrayLike) -> Array:
@@ -262,7 +262,7 @@ def twist_about(q: ArrayLike, axis: ArrayLike) -> Array:
 
 def random(rng: np.random.Generator, shape: tuple[int, ...] = ()) -> Array:
     """Uniformly distributed random unit quaternions (for tests and simulation)."""
-    q = rng.normal(size=shape + (4,))
+    q = rng.normal(size=(*shape, 4))
     return q / np.linalg.norm(q, axis=-1, keepdims=True)
 
 
