@@ -354,27 +354,94 @@ def test_cut_at_chunk_boundary_is_silent_but_incomplete(chunked) -> None:
 
 
 @pytest.mark.parametrize("where", ["payload", "length", "type", "crc"])
-def test_corrupt_chunk_stops_reading_there(chunked, where: str) -> None:
+def test_corrupt_chunk_costs_only_that_chunk(chunked, where: str) -> None:
     path, data, chunks = chunked
-    off, _kind, _size = chunks[3]  # third sample chunk
+    off, _kind, size = chunks[3]  # third sample chunk: rows 200..299
     bad = bytearray(data)
     pos = {"payload": off + CHUNK_HEAD_SIZE + 37, "length": off + 2, "type": off, "crc": off + 6}
     bad[pos[where]] ^= 0x40
     path.write_bytes(bytes(bad))
     rec, msg = _read_warned(path)
-    assert len(rec) == 200
-    assert rec.skipped_bytes == len(data) - off
-    assert "byte" in msg
+    assert len(rec) == 250
+    np.testing.assert_array_equal(rec.seq, np.r_[0:200, 300:350])
+    assert rec.skipped_bytes == size and rec.skipped_ranges == ((off, off + size),)
+    assert f"at byte {off}" in msg and f"skipped {size} damaged bytes in 1 place(s)" in msg
+    assert "250 samples kept" in msg
+    assert rec.events == ((0.5, "note", {"text": "hi"}),)
+    assert not rec.complete  # the end chunk is there, but something was lost
 
 
 def test_huge_length_is_corruption_not_allocation(chunked) -> None:
     path, data, chunks = chunked
-    off = chunks[2][0]
+    off, _kind, size = chunks[2]
     bad = bytearray(data)
     bad[off + 1 : off + 5] = struct.pack("<I", 0xFFFFFFF0)
     path.write_bytes(bytes(bad))
     rec, msg = _read_warned(path)
-    assert len(rec) == 100 and "impossible chunk length" in msg
+    assert len(rec) == 250 and "impossible chunk length" in msg
+    assert rec.skipped_ranges == ((off, off + size),)
+
+
+def test_two_damaged_places_give_one_warning_with_the_total(chunked) -> None:
+    path, data, chunks = chunked
+    bad = bytearray(data)
+    for i in (1, 4):
+        bad[chunks[i][0] + CHUNK_HEAD_SIZE + 100] ^= 0x01
+    path.write_bytes(bytes(bad))
+    rec, msg = _read_warned(path)
+    np.testing.assert_array_equal(rec.seq, np.arange(100, 300))
+    want = ((chunks[1][0], chunks[2][0]), (chunks[4][0], chunks[5][0]))
+    assert rec.skipped_ranges == want
+    assert rec.skipped_bytes == chunks[1][2] + chunks[4][2]
+    assert f"skipped {rec.skipped_bytes} damaged bytes in 2 place(s)" in msg
+
+
+def test_inserted_garbage_mid_file_is_skipped_by_scanning(chunked) -> None:
+    path, data, chunks = chunked
+    off = chunks[3][0]
+    junk = bytes(np.random.default_rng(3).integers(0, 256, 999, dtype=np.uint8))
+    path.write_bytes(data[:off] + junk + data[off:])
+    rec, msg = _read_warned(path)
+    assert len(rec) == 350 and rec.skipped_ranges == ((off, off + 999),)
+    assert "skipped 999 damaged bytes in 1 place(s)" in msg
+
+
+def test_flipped_byte_in_a_long_recording_loses_only_the_damaged_chunk(tmp_path: Path) -> None:
+    rng = np.random.default_rng(11)
+    n = 200_000  # 13 sample chunks of up to 16384 records (the real chunk size)
+    q = rng.normal(size=(n, 4))
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    channel = np.tile(np.arange(13, 23), n // 10)
+    rec = Recording.from_arrays(
+        np.arange(n) * 1e-3,
+        channel,
+        q,
+        accel=rng.normal(size=(n, 3)).astype(np.float32),
+        gyro=rng.normal(size=(n, 3)).astype(np.float32),
+        events=[(1.0, "note", {"text": "a"}), (150.0, "note", {"text": "b"})],
+    )
+    path = tmp_path / "long.imurec"
+    write_recording(rec, path)
+    data = bytearray(path.read_bytes())
+    chunks = _chunk_offsets(bytes(data))
+    sample_chunks = [c for c in chunks if c[1] == b"S"]
+    assert len(sample_chunks) == 13
+    off, _kind, size = sample_chunks[6]
+    flip = off + CHUNK_HEAD_SIZE + size // 2
+    data[flip] ^= 0x10
+    path.write_bytes(bytes(data))
+    got, msg = _read_warned(path)
+    lost = np.zeros(n, bool)
+    first = 6 * recmod.MAX_RECORDS_PER_CHUNK
+    lost[first : first + (size - CHUNK_HEAD_SIZE) // SAMPLE_RECORD_SIZE] = True
+    assert len(got) == n - lost.sum()
+    t_ns = np.rint(rec.t_s * 1e9).astype(np.int64)  # the file keeps whole nanoseconds
+    np.testing.assert_array_equal(np.rint(got.t_s * 1e9).astype(np.int64), t_ns[~lost])
+    np.testing.assert_array_equal(got.q_ref_sensor, rec.q_ref_sensor[~lost])
+    np.testing.assert_array_equal(got.channel, rec.channel[~lost])
+    assert [e[2]["text"] for e in got.events] == ["a", "b"]
+    assert got.skipped_ranges == ((off, off + size),) and got.skipped_bytes == size
+    assert "chunk checksum mismatch" in msg and f"at byte {off}" in msg
 
 
 def test_sample_chunk_with_partial_record_is_corrupt(chunked) -> None:

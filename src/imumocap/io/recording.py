@@ -15,9 +15,10 @@ A recording file (extension ``.imurec``) is
 The writer (:class:`Recorder`) appends one chunk at least every ``flush_interval_s`` (0.25 s)
 and hands it to the operating system at once, so a killed process loses at most the last
 interval; it calls ``os.fsync`` every ``fsync_interval_s`` and at close, which bounds what a
-power cut loses. The reader (:func:`read_recording`) keeps every whole chunk and stops at the
-first truncated or corrupt one with a :class:`RecordingWarning` that says how many bytes it
-skipped. The byte-level description, the version policy and the CSV stream format are in
+power cut loses. The reader (:func:`read_recording`) keeps every whole chunk: after a
+truncated or corrupt one it scans forward for the next place where a chunk with a matching CRC
+starts and reads on from there, so damage costs only the damaged chunk; one
+:class:`RecordingWarning` says how many bytes it skipped, and where. The byte-level description, the version policy and the CSV stream format are in
 ``docs/recording-format.md``.
 """
 
@@ -29,6 +30,7 @@ import math
 import mmap
 import os
 import queue
+import re
 import struct
 import threading
 import time
@@ -104,7 +106,11 @@ _NAN3 = (math.nan, math.nan, math.nan)
 
 
 class RecordingWarning(UserWarning):
-    """A recording was read only in part (truncated or corrupt tail)."""
+    """A recording was read only in part (damaged or truncated data was skipped).
+
+    The message stands alone as one line (it names the file and what was skipped); the command
+    line prints it as ``imumocap: warning: <message>``.
+    """
 
 
 # ------------------------------------------------------------------------------------------
@@ -139,9 +145,12 @@ class Recording:
     header : dict
         The file header (see ``docs/recording-format.md``).
     skipped_bytes : int
-        Bytes at the end of the file that could not be read (truncated or corrupt chunk).
+        Bytes that could not be read (damaged or truncated chunks), the total of
+        ``skipped_ranges``.
     complete : bool
-        Whether the file ends with the end chunk of a clean close.
+        Whether the file holds the end chunk of a clean close and nothing was skipped.
+    skipped_ranges : tuple of (start, end)
+        The byte ranges ``[start, end)`` of the file that were skipped, in file order.
     """
 
     t_s: np.ndarray
@@ -155,6 +164,7 @@ class Recording:
     header: dict[str, Any] = field(default_factory=dict)
     skipped_bytes: int = 0
     complete: bool = True
+    skipped_ranges: tuple[tuple[int, int], ...] = ()
 
     def __post_init__(self) -> None:
         n = int(np.shape(self.t_s)[0]) if np.ndim(self.t_s) == 1 else -1
@@ -819,10 +829,13 @@ def _read_header(data: Any, path: Path) -> tuple[dict[str, Any], int]:
 def read_recording(path: str | os.PathLike[str]) -> Recording:
     """Read a whole recording file.
 
-    Every whole chunk is kept; reading stops at the first truncated or corrupt chunk (bad
-    CRC, impossible length, sample payload not a whole number of records) with a
-    :class:`RecordingWarning`, and ``Recording.skipped_bytes`` says how much was left unread.
-    Chunks of unknown type (from a newer minor version) are skipped.
+    Every whole chunk is kept. A damaged chunk (bad CRC, impossible length, sample payload
+    not a whole number of records, events that are not JSON) is skipped: reading goes on at
+    the next position where a whole chunk of a known type with a matching CRC starts, so only
+    the damaged chunk is lost. A truncated tail is skipped the same way. One
+    :class:`RecordingWarning` (a self-contained line) reports what was skipped, and
+    ``Recording.skipped_bytes`` / ``skipped_ranges`` say how much and where. Chunks of
+    unknown type (from a newer minor version) are skipped silently.
 
     Raises
     ------
@@ -857,6 +870,43 @@ def read_recording(path: str | os.PathLike[str]) -> Recording:
             mm.close()
 
 
+#: Chunk types a resynchronising reader looks for (a chunk of a newer minor version's type
+#: right after damage is skipped with it).
+_RESYNC_KINDS = re.compile(b"[SEZ]")
+
+
+def _chunk_at(view: memoryview, pos: int, size: int) -> tuple[bytes, int] | None:
+    """(type, payload end) if a chunk whose CRC matches starts at ``pos``, else None."""
+    if size - pos < CHUNK_HEAD_SIZE:
+        return None
+    kind, length, crc = _CHUNK_HEAD.unpack_from(view, pos)
+    end = pos + CHUNK_HEAD_SIZE + length
+    if length > MAX_CHUNK_PAYLOAD or end > size:
+        return None
+    if kind == CHUNK_SAMPLES and length % SAMPLE_RECORD_SIZE:
+        return None
+    # Event and end chunks hold JSON (a list or an object): a cheap test before the CRC of a
+    # possibly long payload, which keeps scanning through damage fast.
+    if kind != CHUNK_SAMPLES and (length == 0 or view[pos + CHUNK_HEAD_SIZE] not in b"[{"):
+        return None
+    with view[pos + CHUNK_HEAD_SIZE : end] as payload:
+        if zlib.crc32(payload, zlib.crc32(view[pos : pos + 5])) != crc:
+            return None
+    return kind, end
+
+
+def _resync(data: Any, view: memoryview, bad: int, size: int) -> int:
+    """Where reading goes on after a bad chunk at ``bad``: the next position holding a whole
+    chunk of a known type with a matching CRC, else ``size``."""
+    for m in _RESYNC_KINDS.finditer(data, bad + 1):
+        q = m.start()
+        if size - q < CHUNK_HEAD_SIZE:
+            break
+        if _chunk_at(view, q, size) is not None:
+            return q
+    return size
+
+
 def _parse(p: Path, data: Any) -> Recording:
     """Read a recording from a bytes-like object (bytes or a read-only mmap)."""
     header, pos = _read_header(data, p)
@@ -864,58 +914,80 @@ def _parse(p: Path, data: Any) -> Recording:
     sample_parts: list[memoryview] = []
     raw_events: list[Any] = []
     complete = False
-    problem = ""
+    problems: list[tuple[int, int, str]] = []  # (start, end, what) of each skipped range
     with memoryview(data) as view:
         while pos < size:
+            problem = ""
+            skip_to = -1  # where to read on after a bad but well-delimited chunk
             if size - pos < CHUNK_HEAD_SIZE:
                 problem = "truncated chunk head"
-                break
-            kind, length, crc = _CHUNK_HEAD.unpack_from(view, pos)
-            if length > MAX_CHUNK_PAYLOAD:
-                problem = f"impossible chunk length {length}"
-                break
+                kind, length, crc = b"", 0, 0
+            else:
+                kind, length, crc = _CHUNK_HEAD.unpack_from(view, pos)
             body_start = pos + CHUNK_HEAD_SIZE
             body_end = body_start + length
-            if body_end > size:
+            if problem:
+                pass
+            elif length > MAX_CHUNK_PAYLOAD:
+                problem = f"impossible chunk length {length}"
+            elif body_end > size:
                 problem = "truncated chunk"
-                break
-            payload = view[body_start:body_end]
-            if zlib.crc32(payload, zlib.crc32(view[pos : pos + 5])) != crc:
-                payload.release()
-                problem = "chunk checksum mismatch"
-                break
-            if kind == CHUNK_SAMPLES:
-                if length % SAMPLE_RECORD_SIZE:
-                    payload.release()
-                    problem = "sample chunk is not a whole number of records"
-                    break
-                sample_parts.append(payload)
             else:
-                if kind == CHUNK_EVENTS:
+                payload = view[body_start:body_end]
+                if zlib.crc32(payload, zlib.crc32(view[pos : pos + 5])) != crc:
+                    problem = "chunk checksum mismatch"
+                elif kind == CHUNK_SAMPLES and length % SAMPLE_RECORD_SIZE:
+                    problem = "sample chunk is not a whole number of records"
+                    skip_to = body_end
+                elif kind == CHUNK_SAMPLES:
+                    sample_parts.append(payload)
+                    pos = body_end
+                    continue
+                elif kind == CHUNK_EVENTS:
                     try:
                         batch = json.loads(bytes(payload).decode("utf-8"))
+                        raw_events.extend(batch if isinstance(batch, list) else [batch])
                     except (UnicodeDecodeError, json.JSONDecodeError):
                         problem = "event chunk is not valid JSON"
-                        break
-                    finally:
-                        payload.release()
-                    raw_events.extend(batch if isinstance(batch, list) else [batch])
+                        skip_to = body_end
                 elif kind == CHUNK_END:
                     complete = True
                 # Other chunk types come from a newer minor version: skip them.
                 payload.release()
-            pos = body_end
+                if not problem:
+                    pos = body_end
+                    continue
+            if skip_to < 0:
+                # A damaged chunk: if its length still points at a good chunk (or the end of
+                # the file), only this chunk is lost; else scan for the next good chunk.
+                if body_end == size or (
+                    pos < body_end < size and _chunk_at(view, body_end, size) is not None
+                ):
+                    skip_to = body_end
+                else:
+                    skip_to = _resync(data, view, pos, size)
+            problems.append((pos, skip_to, problem))
+            pos = skip_to
         sample_bytes = b"".join(sample_parts)
         for part in sample_parts:
             part.release()  # the mmap cannot close while views of it exist
-    skipped = size - pos
-    if skipped:
+    ranges = _merge_ranges(problems)
+    skipped = sum(b - a for a, b in ranges)
+    if ranges:
+        complete = False
+        first_at, _end, first = problems[0]
+        if len(ranges) == 1 and ranges[0][1] == size:
+            what = f"skipped the last {skipped} bytes"
+        else:
+            what = (
+                f"skipped {skipped} damaged bytes in {len(ranges)} place(s) and read on "
+                f"after each ({len(sample_bytes) // SAMPLE_RECORD_SIZE} samples kept)"
+            )
         warnings.warn(
-            f"{p}: {problem} at byte {pos}; skipped the last {skipped} bytes",
+            f"{p}: {first} at byte {first_at}; {what}",
             RecordingWarning,
             stacklevel=3,
         )
-        complete = False
     recs = np.frombuffer(sample_bytes, dtype=SAMPLE_DTYPE)
     events: list[tuple[float, str, dict[str, Any]]] = []
     for ev in raw_events:
@@ -936,7 +1008,19 @@ def _parse(p: Path, data: Any) -> Recording:
         header=header,
         skipped_bytes=skipped,
         complete=complete,
+        skipped_ranges=tuple(ranges),
     )
+
+
+def _merge_ranges(problems: list[tuple[int, int, str]]) -> list[tuple[int, int]]:
+    """The skipped ``[start, end)`` ranges with touching ones joined."""
+    out: list[tuple[int, int]] = []
+    for a, b, _what in problems:
+        if out and out[-1][1] == a:
+            out[-1] = (out[-1][0], b)
+        else:
+            out.append((a, b))
+    return out
 
 
 def is_recording(path: str | os.PathLike[str]) -> bool:
