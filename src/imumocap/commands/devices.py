@@ -1,4 +1,4 @@
-"""``imumocap devices``: list serial ports, name known sensors, probe a 3-Space device."""
+"""``imumocap devices``: list serial ports, name known sensors, probe 3-Space devices (Gen 2, 3)."""
 
 from __future__ import annotations
 
@@ -14,9 +14,12 @@ def register(sub: argparse._SubParsersAction) -> None:
         "devices",
         help="list serial ports and known IMU devices; --probe identifies 3-Space units",
         description="List serial ports with their USB ids and name the known devices (Yost "
-        "3-Space). --probe runs the identification handshake (stop streaming, firmware, "
-        "hardware, serial; a dongle also reports its logical-id table, channel and PAN id) on "
-        "every Yost port, or on the --url given (for example a simulator: yostsim://dongle).",
+        "3-Space Gen 2 and Gen 3, told apart by USB product id). --probe identifies each Yost "
+        "port: Gen 2 by its handshake (stop streaming, firmware, hardware, serial; a dongle "
+        "also reports its logical-id table, channel and PAN id), Gen 3 by its settings "
+        "(serial_number, version_firmware, version_hardware). --url probes a given port or "
+        "URL (for example a simulator: yostsim://dongle, yostsim://wired3), trying Gen 3 "
+        "first unless --gen says which.",
     )
     p.add_argument("--probe", action="store_true", help="identify each Yost device found")
     p.add_argument(
@@ -27,11 +30,23 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="probe this port or pyserial URL (repeatable; implies --probe)",
     )
     p.add_argument("--baudrate", type=int, default=115200, help="baud rate (default 115200)")
+    p.add_argument(
+        "--gen",
+        type=int,
+        choices=(2, 3),
+        default=None,
+        help="3-Space generation of the --url devices (default: try Gen 3, then Gen 2)",
+    )
     p.add_argument("--json", action="store_true", help="print JSON instead of text")
     p.set_defaults(func=run)
 
 
 def _describe_probe(info: dict[str, object]) -> list[str]:
+    if info.get("generation") == 3:
+        return [
+            f"  Gen-3, serial {info['serial']}, firmware {info['firmware']}, "
+            f"hardware {info['hardware']} (protocol: yost3)"
+        ]
     lines = [
         f"  type {info['type']}, serial {info['serial']}, firmware {info['firmware']}",
     ]
@@ -60,16 +75,17 @@ def run(args: argparse.Namespace) -> int:
                 "description": p.description,
                 "known": p.known,
             }
-            if probe and p.known.startswith("Yost 3-Space Gen-2"):
+            gen = devices.generation(p.vid, p.pid)
+            if probe and gen is not None:
                 try:
-                    entry["probe"] = devices.probe(p.device, args.baudrate)
+                    entry["probe"] = devices.probe(p.device, args.baudrate, gen)
                 except DeviceError as e:
                     entry["probe_error"] = str(e)
             results.append(entry)
     for url in args.url:
         entry = {"device": url}
         try:
-            entry["probe"] = devices.probe(url, args.baudrate)
+            entry["probe"] = devices.probe(url, args.baudrate, args.gen)
         except DeviceError as e:
             if len(args.url) == 1:
                 raise

@@ -10,13 +10,14 @@ from types import FrameType
 from imumocap.errors import DeviceError
 from imumocap.sensors import simulators
 
-KINDS = ("yost-dongle", "yost-wired", "line")
+KINDS = ("yost-dongle", "yost-wired", "yost3-wired", "line", "teapot")
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "sim",
-        help="simulate a Yost 3-Space dongle, a wired sensor or a line-protocol board on a pty",
+        help="simulate a Yost 3-Space dongle or wired sensor (Gen 2 or 3), a line-protocol "
+        "board or an MPU6050 teapot board on a pty",
         description="Start a simulated device on a pseudo-terminal and print the device path "
         "to put in the sensors.ports section of the config. Runs until Ctrl-C.",
     )
@@ -26,9 +27,12 @@ def register(sub: argparse._SubParsersAction) -> None:
         type=float,
         default=None,
         metavar="HZ",
-        help="streaming rate (Yost: default follows the host's request; line: default 100)",
+        help="streaming rate (Yost: default follows the host's request; line and teapot: "
+        "default 100)",
     )
-    p.add_argument("--sensors", type=int, default=10, help="sensors (dongle: 1-15; line ids)")
+    p.add_argument(
+        "--sensors", type=int, default=10, help="sensors (dongle: 1-15; line ids; teapot ids)"
+    )
     p.add_argument(
         "--motion", default="synthetic", help="registered motion source (default: synthetic)"
     )
@@ -36,12 +40,16 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def _device(args: argparse.Namespace) -> simulators.YostDevice | simulators.LineEmitter:
-    n = 1 if args.kind == "yost-wired" else args.sensors
+def _device(args: argparse.Namespace) -> simulators.Device:
+    n = 1 if args.kind in ("yost-wired", "yost3-wired") else args.sensors
     try:
         motion = simulators.get_motion(args.motion, n)
         if args.kind == "line":
             return simulators.LineEmitter(n, args.rate or 100.0, motion)
+        if args.kind == "teapot":
+            return simulators.TeapotEmitter(n, args.rate or 100.0, motion)
+        if args.kind == "yost3-wired":
+            return simulators.Yost3Device(motion, args.rate)
         kind = "dongle" if args.kind == "yost-dongle" else "wired"
         return simulators.YostDevice(kind, n, motion, args.rate)
     except ValueError as e:
@@ -64,6 +72,13 @@ def run(args: argparse.Namespace) -> int:
             port = f"      protocol: yost2\n      ids_to_channels: {{{ids}}}"
         elif args.kind == "yost-wired":
             port = "      protocol: yost2\n      channel: 13"
+        elif args.kind == "yost3-wired":
+            port = "      protocol: yost3\n      channel: 13"
+        elif args.kind == "teapot":
+            ids = ", ".join(f"{i}: {13 + i}" for i in range(1, n))
+            port = "      protocol: teapot\n      channel: 13" + (
+                f"\n      ids_to_channels: {{{ids}}}" if ids else ""
+            )
         else:
             ids = ", ".join(f"{i}: {13 + i}" for i in range(n))
             port = f"      protocol: line\n      ids_to_channels: {{{ids}}}"

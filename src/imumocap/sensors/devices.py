@@ -1,9 +1,13 @@
-"""Finding and talking to devices: port listing, USB ids, and the 3-Space request/response link.
+"""Finding and talking to devices: port listing, USB ids, and the 3-Space request/response links.
 
 :class:`Yost2Link` sends 3-Space Gen-2 commands over an open port and reads their replies. It is
 used by the reader thread to set a device up for streaming and by ``imumocap devices --probe``
 for the identification handshake (stop streaming, firmware, hardware, serial; on a dongle also
-the logical-id table, wireless channel and PAN id).
+the logical-id table, wireless channel and PAN id). :class:`Yost3Link` does the same for Gen-3
+sensors through their ASCII settings protocol (``?serial_number;version_firmware;..``) and their
+little-endian binary commands. The USB product id tells the generations apart (Gen 3:
+``pid & 0x3000 == 0x3000``); a bare URL is probed with the Gen-3 settings query first (plain
+ASCII, which a Gen-2 device ignores), then with the Gen-2 handshake.
 """
 
 from __future__ import annotations
@@ -20,6 +24,7 @@ from serial.tools import list_ports
 from imumocap.errors import DeviceError
 from imumocap.sensors import transports
 from imumocap.sensors.protocols import yost2 as y
+from imumocap.sensors.protocols import yost3 as y3
 
 #: USB vendor id of Yost Labs / YEI Technology.
 YOST_VID = 0x2476
@@ -33,8 +38,16 @@ YOST_GEN2_PIDS: dict[int, str] = {
     0x1050: "data logger",
     0x1060: "Bluetooth sensor",
 }
-#: Mask identifying Gen-3 product ids (0x3xxx).
+#: Mask identifying Gen-3 product ids: ``pid & 0x3000 == 0x3000``.
 YOST_GEN3_MASK = 0x3000
+#: Gen-3 product ids that Yost's package names.
+YOST_GEN3_PIDS: dict[int, str] = {
+    0x3010: "USB sensor",
+    0x3040: "embedded sensor",
+    0x3050: "data logger",
+    0x3090: "LX sensor",
+    0x3180: "WT device",
+}
 #: Seconds of silence that count as "the device has stopped sending" when draining.
 DRAIN_QUIET_S = 0.05
 #: Device types a Gen-2 hardware version string names (``hw[4:-8]``).
@@ -52,14 +65,26 @@ class PortInfo(NamedTuple):
     known: str
 
 
+def generation(vid: int | None, pid: int | None) -> int | None:
+    """3-Space generation (2 or 3) from the USB ids, ``None`` if not a known Yost device."""
+    if vid != YOST_VID or pid is None:
+        return None
+    if pid in YOST_GEN2_PIDS:
+        return 2
+    if pid & YOST_GEN3_MASK == YOST_GEN3_MASK:
+        return 3
+    return None
+
+
 def known_device(vid: int | None, pid: int | None) -> str:
     """Name a known device from its USB ids, or ``""``."""
     if vid != YOST_VID or pid is None:
         return ""
-    if pid in YOST_GEN2_PIDS:
+    gen = generation(vid, pid)
+    if gen == 2:
         return f"Yost 3-Space Gen-2 {YOST_GEN2_PIDS[pid]}"
-    if pid & 0xF000 == YOST_GEN3_MASK:
-        return "Yost 3-Space Gen-3 device (not supported by the yost2 driver)"
+    if gen == 3:
+        return f"Yost 3-Space Gen-3 {YOST_GEN3_PIDS.get(pid, f'device 0x{pid:04X}')} (yost3)"
     return "Yost device (unknown product)"
 
 
@@ -257,11 +282,198 @@ class Yost2Link:
         return info
 
 
-def probe(url: str, baudrate: int = 115200) -> dict[str, object]:
-    """Open ``url`` and run the 3-Space identification handshake (see :meth:`Yost2Link.identify`)."""
+class Yost3Link:
+    """Request/response over an open 3-Space Gen-3 port: ASCII settings and binary commands.
+
+    Parameters are those of :class:`Yost2Link`. :attr:`header_bits` is the header last written
+    with :meth:`write_settings` (``header=...``); :meth:`request` needs echo and length in it.
+    """
+
+    def __init__(self, port: serial.SerialBase, cancel: threading.Event | None = None) -> None:
+        self.port = port
+        self.cancel = cancel
+        self.header_bits = 0
+        #: Streamed packets read while waiting for a reply (fed to the parser first).
+        self.stream_backlog = bytearray()
+        self._gen2 = Yost2Link(port, cancel)  # raw I/O helpers (they are generation-free)
+
+    def _check_cancel(self) -> None:
+        if self.cancel is not None and self.cancel.is_set():
+            raise DeviceError(f"{self.port.port}: cancelled")
+
+    def write(self, data: bytes) -> None:
+        self._gen2.write(data)
+
+    def read_exactly(self, n: int, timeout_s: float = REPLY_TIMEOUT_S) -> bytes:
+        return self._gen2.read_exactly(n, timeout_s)
+
+    def drain(self, quiet_s: float = DRAIN_QUIET_S, max_s: float = 1.0) -> int:
+        return self._gen2.drain(quiet_s, max_s)
+
+    def read_line(self, timeout_s: float = REPLY_TIMEOUT_S) -> bytes:
+        """One reply line without its line end; :class:`DeviceError` if none comes in time."""
+        end = time.monotonic() + timeout_s
+        buf = bytearray()
+        try:
+            while True:
+                chunk = self.port.read(1)
+                if chunk == b"\n":
+                    return bytes(buf).rstrip(b"\r")
+                buf += chunk
+                if len(buf) > 4096:
+                    raise DeviceError(f"{self.port.port}: settings reply too long")
+                if time.monotonic() > end:  # also while other bytes keep coming
+                    raise DeviceError(
+                        f"{self.port.port}: no settings reply: is this a 3-Space Gen-3 device?"
+                    )
+        except (serial.SerialException, OSError) as e:
+            raise DeviceError(f"read from {self.port.port} failed: {transports.one_line(e)}") from e
+
+    def stop_streaming(self) -> None:
+        """``F7 56`` (stop streaming), then drop whatever was still on its way."""
+        self.write(y3.command(y3.CMD_STOP_STREAMING))
+        self.drain()
+        self.stream_backlog.clear()
+
+    def write_settings(self, settings: dict[str, object]) -> None:
+        """``!k=v;..``; :class:`DeviceError` unless every setting was accepted."""
+        self._check_cancel()
+        self.write(y3.write_settings(settings))
+        end = time.monotonic() + REPLY_TIMEOUT_S
+        while True:
+            line = self.read_line(max(0.0, end - time.monotonic()))
+            reply = y3.parse_write_reply(line)
+            if reply is not None:
+                break
+        err, done = reply
+        if err or done != len(settings):
+            keys = list(settings)
+            hint = f" (first refused: {keys[done]})" if done < len(keys) else ""
+            raise DeviceError(
+                f"{self.port.port}: settings {', '.join(keys)}: error {err}, "
+                f"{done} of {len(keys)} accepted{hint}"
+            )
+        if y3.KEY_HEADER in settings:
+            self.header_bits = int(settings[y3.KEY_HEADER])  # type: ignore[call-overload]
+
+    def read_settings(self, keys: Sequence[str]) -> dict[str, str | None]:
+        """``?k;..`` to ``{key: value}``; keys the device does not know map to ``None``.
+
+        A device that answers one ``<KEY_ERROR>`` for the whole query is asked key by key.
+        """
+        self._check_cancel()
+        self.write(y3.read_settings(keys))
+        end = time.monotonic() + REPLY_TIMEOUT_S
+        while True:
+            line = self.read_line(max(0.0, end - time.monotonic()))
+            if line.strip() == y3.KEY_ERROR.encode() and len(keys) > 1:
+                out: dict[str, str | None] = {}
+                for k in keys:
+                    out |= self.read_settings([k])
+                return out
+            got = y3.parse_read_reply(line, keys)
+            if got is not None:
+                return got
+
+    def request(self, cmd: int, data: bytes = b"") -> bytes:
+        """``F9`` command; returns the reply data (streamed packets in between are kept)."""
+        self._check_cancel()
+        bits = self.header_bits
+        if not (bits & y3.HDR_ECHO and bits & y3.HDR_LENGTH):
+            raise DeviceError("set a Gen-3 header with echo and length before request()")
+        layout = y3.HeaderLayout(bits)
+        self.write(y3.command(cmd, data, header=True))
+        end = time.monotonic() + REPLY_TIMEOUT_S
+        while True:
+            raw_hdr = self.read_exactly(layout.size)
+            hdr = layout.unpack(raw_hdr)
+            body = self.read_exactly(hdr.length) if hdr.length else b""
+            if hdr.echo == y3.STREAM_ECHO and cmd != y3.STREAM_ECHO:
+                self.stream_backlog += raw_hdr + body
+                if time.monotonic() > end:
+                    raise DeviceError(f"{self.port.port}: no reply to command {cmd}")
+                continue
+            if hdr.echo != cmd:
+                raise DeviceError(
+                    f"{self.port.port}: reply to command {hdr.echo} when {cmd} was sent: "
+                    "is this a 3-Space Gen-3 device?"
+                )
+            if hdr.checksum is not None and hdr.checksum != sum(body) & 0xFF:
+                raise DeviceError(f"{self.port.port}: bad checksum in the reply to command {cmd}")
+            if hdr.status:
+                raise DeviceError(f"{self.port.port}: command {cmd} failed (status {hdr.status})")
+            return body
+
+    def set_up_streaming(self, header_bits: int, slots: Sequence[int], rate_hz: float) -> None:
+        """Header, stream slots and rate in one settings line, then start (``F9 55``)."""
+        self.write_settings(
+            {
+                y3.KEY_HEADER: header_bits,
+                y3.KEY_STREAM_SLOTS: y3.stream_slots_value(slots),
+                y3.KEY_STREAM_HZ: float(rate_hz),
+            }
+        )
+        self.request(y3.CMD_START_STREAMING)
+
+    def identify(self) -> dict[str, object]:
+        """Stop streaming, then read serial number, firmware and hardware versions."""
+        self.stop_streaming()
+        got = self.read_settings([y3.KEY_SERIAL, y3.KEY_FIRMWARE, y3.KEY_HARDWARE])
+        raw_serial = got.get(y3.KEY_SERIAL)
+        serial_text = "unknown"
+        if raw_serial is not None:
+            try:
+                serial_text = f"{int(raw_serial, 0):016X}"
+            except ValueError:
+                serial_text = raw_serial
+        return {
+            "generation": 3,
+            "type": "Gen-3",
+            "serial": serial_text,
+            "firmware": got.get(y3.KEY_FIRMWARE) or "unknown",
+            "hardware": got.get(y3.KEY_HARDWARE) or "unknown",
+        }
+
+
+def _url_generation(url: str) -> int | None:
+    """The generation a simulator URL names (``yostsim://wired3`` is Gen 3), else ``None``."""
+    if not url.startswith("yostsim:"):
+        return None
+    kind = url.split("://", 1)[-1].split("?", 1)[0].strip("/")
+    return {"wired3": 3, "wired": 2, "dongle": 2, "": 2}.get(kind)
+
+
+def _identify2(port: serial.SerialBase) -> dict[str, object]:
+    info = Yost2Link(port).identify()
+    if info["type"] not in KNOWN_TYPES:
+        hw = str(info["hardware"]).encode("ascii", "backslashreplace").decode()[:32]
+        raise DeviceError(f"{port.port}: not a 3-Space device (hardware version {hw!r})")
+    return {"generation": 2, **info}
+
+
+def probe(url: str, baudrate: int = 115200, generation: int | None = None) -> dict[str, object]:
+    """Open ``url`` and identify the 3-Space device on it.
+
+    ``generation`` 2 runs the Gen-2 handshake (:meth:`Yost2Link.identify`), 3 the Gen-3 settings
+    query (:meth:`Yost3Link.identify`); ``None`` tries Gen 3 first, then Gen 2.
+    """
+    if generation not in (None, 2, 3):
+        raise ValueError(f"generation must be 2, 3 or None, got {generation}")
+    gen = generation if generation is not None else _url_generation(url)
     port = transports.open_port(url, baudrate)
     try:
-        info = Yost2Link(port).identify()
+        if gen == 3:
+            info = Yost3Link(port).identify()
+        elif gen == 2:
+            info = _identify2(port)
+        else:
+            try:
+                info = Yost3Link(port).identify()
+            except DeviceError as e3:
+                try:
+                    info = _identify2(port)
+                except DeviceError as e2:
+                    raise DeviceError(f"{e2} (Gen-3 probe: {e3})") from e2
     finally:
         port.close()
     return {"url": url, **info}

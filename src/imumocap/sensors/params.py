@@ -8,6 +8,8 @@ from typing import Literal
 
 #: A dongle has 15 logical-id slots.
 MAX_LOGICAL_ID = 14
+#: Wire protocols a port can speak (the ``protocol`` field's values).
+PROTOCOLS = ("yost2", "yost3", "line", "teapot")
 
 _AXIS = re.compile(r"^([+-])([xyz])([+-])([xyz])([+-])([xyz])$")
 
@@ -43,14 +45,16 @@ class PortParams:
     #: pyserial URL or device path: ``/dev/ttyACM0``, ``socket://host:port``, ``loop://``,
     #: ``yostsim://dongle?sensors=10`` (the built-in simulator), ...
     url: str = ""
-    #: Wire protocol on this port.
-    protocol: Literal["yost2", "line"] = "yost2"
+    #: Wire protocol on this port: ``yost2`` (3-Space Gen-2 sensor or dongle), ``yost3``
+    #: (3-Space Gen-3 sensor), ``line`` (text lines) or ``teapot`` (MPU6050 DMP teapot packets).
+    protocol: Literal["yost2", "yost3", "line", "teapot"] = "yost2"
     baudrate: int = field(default=115200, metadata={"min": 1200, "max": 4_000_000})
     #: Signed axis permutation from the device's axes to the world's, e.g. ``"+x+y+z"`` (identity)
     #: or ``"+y-x+z"``; determinant must be +1.
     axis_remap: str = "+x+y+z"
-    #: Logical id (dongle) or sensor id (line protocol) to channel; empty for a wired sensor,
+    #: Logical id (dongle) or sensor id (line, teapot) to channel; empty for a wired sensor,
     #: which feeds ``channel``. A ``yost2`` port with ids here is driven as a wireless dongle.
+    #: ``teapot``: sensor id 0 feeds ``channel`` when it is given, other ids are mapped here.
     ids_to_channels: dict[int, int] = field(default_factory=dict)
     channel: int = field(default=-1, metadata={"min": -1, "max": 255})
     #: Yost: stream the tared quaternion (command 0x00) instead of the untared one (0x06).
@@ -65,6 +69,10 @@ class PortParams:
     def __post_init__(self) -> None:
         if not self.url:
             raise ValueError("every port needs a url (device path or pyserial URL)")
+        if self.protocol not in PROTOCOLS:
+            raise ValueError(
+                f"port {self.url}: unknown protocol {self.protocol!r} (known: {', '.join(PROTOCOLS)})"
+            )
         parse_axis_remap(self.axis_remap)
         if not self.ids_to_channels and self.channel < 0:
             raise ValueError(
@@ -74,15 +82,40 @@ class PortParams:
             bad = [i for i in self.ids_to_channels if not 0 <= i <= MAX_LOGICAL_ID]
             if bad:
                 raise ValueError(f"port {self.url}: Yost logical ids must be 0-14, got {bad}")
+        if self.protocol == "yost3" and self.ids_to_channels:
+            raise ValueError(
+                f"port {self.url}: a yost3 port is one Gen-3 sensor: give channel, "
+                "not ids_to_channels"
+            )
+        if self.protocol == "teapot":
+            bad = [i for i in self.ids_to_channels if not 0 <= i <= 255]
+            if bad:
+                raise ValueError(f"port {self.url}: teapot sensor ids must be 0-255, got {bad}")
+            if self.channel >= 0 and 0 in self.ids_to_channels:
+                raise ValueError(
+                    f"port {self.url}: teapot sensor id 0 is the port's channel; "
+                    "give it as channel or as ids_to_channels[0], not both"
+                )
         chans = list(self.ids_to_channels.values())
         if len(set(chans)) != len(chans):
             raise ValueError(f"port {self.url}: two ids share a channel: {self.ids_to_channels}")
+        if self.protocol == "teapot" and self.channel in chans:
+            raise ValueError(f"port {self.url}: channel {self.channel} is also in ids_to_channels")
+
+    def sensor_ids(self) -> dict[int, int]:
+        """Sensor (or logical) id to channel, as the reader maps records.
+
+        A port without ``ids_to_channels`` maps id 0 to ``channel``; a ``teapot`` port maps id 0
+        to ``channel`` (when given) besides its ``ids_to_channels``.
+        """
+        ids = dict(self.ids_to_channels)
+        if not ids or (self.protocol == "teapot" and self.channel >= 0):
+            ids[0] = self.channel
+        return ids
 
     def channels(self) -> tuple[int, ...]:
         """Channels this port feeds."""
-        if self.ids_to_channels:
-            return tuple(self.ids_to_channels.values())
-        return (self.channel,)
+        return tuple(self.sensor_ids().values())
 
 
 _MAC_KEY = re.compile(r"^([0-9a-f]{2}(?::[0-9a-f]{2}){5}|[0-9a-z.:\[\]-]+:\d+)/(\d{1,3})$")

@@ -2,14 +2,16 @@
 
 ``serial.serial_for_url("yostsim://dongle?sensors=10")`` (after importing
 :mod:`imumocap.sensors.transports`, which registers the scheme) returns a port object that behaves
-like a 3-Space wireless dongle with ten paired sensors; ``yostsim://wired`` is one wired sensor and
-``yostsim://line?sensors=3&rate=100`` a board writing ``$Q`` lines. Options:
+like a 3-Space wireless dongle with ten paired sensors; ``yostsim://wired`` is one wired sensor,
+``yostsim://wired3`` one Gen-3 wired sensor (little-endian binary, ASCII settings),
+``yostsim://line?sensors=3&rate=100`` a board writing ``$Q`` lines and ``yostsim://teapot`` an
+MPU6050 board writing DMP teapot packets once the host has sent a byte. Options:
 
 ``sensors``
-    paired sensors (dongle, 1-15) or line ids (line).
+    paired sensors (dongle, 1-15) or sensor ids (line, teapot).
 ``rate``
-    stream at this rate in Hz whatever the host asks (default: follow the host's 0x52 interval;
-    the line emitter's default is 100 Hz).
+    stream at this rate in Hz whatever the host asks (default: follow the host's interval; the
+    line and teapot emitters' default is 100 Hz).
 ``motion``
     name of a motion source registered with :func:`imumocap.sensors.simulators.register_motion`
     (default: the built-in synthetic motion).
@@ -32,7 +34,7 @@ from imumocap.sensors import simulators
 SCHEME = "yostsim"
 
 
-def device_from_url(url: str) -> simulators.YostDevice | simulators.LineEmitter:
+def device_from_url(url: str) -> simulators.Device:
     """Build the simulated device that a ``yostsim://`` URL describes."""
     parts = urllib.parse.urlsplit(url)
     if parts.scheme != SCHEME:
@@ -47,15 +49,22 @@ def device_from_url(url: str) -> simulators.YostDevice | simulators.LineEmitter:
         if unknown:
             raise ValueError(f"unknown option(s) {sorted(unknown)} (known: {sorted(known)})")
         rate = float(opts["rate"]) if "rate" in opts else None
-        n = int(opts.get("sensors", 1 if kind in ("line", "wired") else 10))
+        single = ("line", "wired", "wired3", "teapot")
+        n = int(opts.get("sensors", 1 if kind in single else 10))
+        if kind == "wired3":
+            n = 1
         motion = simulators.get_motion(opts["motion"], n) if "motion" in opts else None
         if kind == "line":
             return simulators.LineEmitter(n, rate if rate is not None else 100.0, motion)
+        if kind == "teapot":
+            return simulators.TeapotEmitter(n, rate if rate is not None else 100.0, motion)
         if kind == "wired":
             return simulators.YostDevice("wired", 1, motion, rate)
+        if kind == "wired3":
+            return simulators.Yost3Device(motion, rate)
         if kind == "dongle":
             return simulators.YostDevice("dongle", n, motion, rate)
-        raise ValueError(f"unknown device {kind!r} (known: dongle, wired, line)")
+        raise ValueError(f"unknown device {kind!r} (known: dongle, wired, wired3, line, teapot)")
     except (ValueError, KeyError) as e:
         raise SerialException(f"{url}: {e}") from None
 
@@ -67,7 +76,7 @@ class Serial(SerialBase):
         self._rx = bytearray()
         self._cond = threading.Condition()
         self._thread: threading.Thread | None = None
-        self.device: simulators.YostDevice | simulators.LineEmitter | None = None
+        self.device: simulators.Device | None = None
         self.is_open: bool = False
         super().__init__(*args, **kwargs)
 

@@ -2,10 +2,19 @@
 
 A :class:`PortReader` owns its port, its parser and the :class:`~imumocap.sensors.buffer.ChannelWriter`
 of every channel the port feeds (a 3-Space dongle serves up to 15 channels through one port). Its
-loop is: open the port by URL, set the device up (3-Space: stop streaming, flush, response
-headers, streaming slots, timing, start), then ``read`` with a timeout, ``parser.feed(bytes)``,
-map each record's id to its channel and publish a :class:`~imumocap.sensors.sample.Sample` stamped
-with ``time.monotonic_ns()`` when its bytes were complete.
+loop is: open the port by URL, set the device up, then ``read`` with a timeout,
+``parser.feed(bytes)``, map each record's id to its channel and publish a
+:class:`~imumocap.sensors.sample.Sample` stamped with ``time.monotonic_ns()`` when its bytes were
+complete. Set-up per protocol:
+
+* ``yost2``: stop streaming, flush, response headers (``0xDD``/``0xDB``), slots ``0x50``,
+  timing ``0x52``, start ``0x55``;
+* ``yost3``: stop streaming (``F7 56``), flush, one settings line ``!header=46;stream_slots=..;
+  stream_hz=..`` (reply ``0,3``), start ``F9 55``;
+* ``line``: flush;
+* ``teapot``: flush, write one byte (the sketch waits for any character), and write another
+  every :data:`TEAPOT_WAKE_S` while no packet has arrived (a board that resets when the port
+  opens misses the first one in its boot loader).
 
 A port that fails (unplugged, vanished, wedged) is closed, reported in :meth:`PortReader.status`
 (state ``"error"`` with the error text) and reopened with exponential backoff capped at
@@ -27,16 +36,22 @@ from imumocap.errors import DeviceError
 from imumocap.geometry import quat
 from imumocap.sensors import transports
 from imumocap.sensors.buffer import ChannelWriter, LatestSampleBuffer
-from imumocap.sensors.devices import Yost2Link
+from imumocap.sensors.devices import Yost2Link, Yost3Link
 from imumocap.sensors.params import PortParams, parse_axis_remap
 from imumocap.sensors.protocols import line as line_proto
+from imumocap.sensors.protocols import teapot as teapot_proto
 from imumocap.sensors.protocols import yost2 as y
+from imumocap.sensors.protocols import yost3 as y3
 from imumocap.sensors.sample import Quat
 
 #: First wait before reopening a failed port; it doubles up to ``reconnect_max_s``.
 RECONNECT_MIN_S = 0.1
 #: The byte and frame counters of :class:`PortStatus` are republished at most this often.
 STATUS_PERIOD_NS = 20_000_000
+#: Teapot boards: the wake-up byte is sent again this often until the first packet arrives.
+TEAPOT_WAKE_S = 1.0
+#: The wake-up byte (any character starts the sketch).
+TEAPOT_WAKE_BYTE = b"s"
 
 
 class PortStatus(NamedTuple):
@@ -163,8 +178,7 @@ class PortReader:
         self.params = port
         self.buffer = buffer
         self.reconnect_max_s = reconnect_max_s
-        ids = dict(port.ids_to_channels) if port.ids_to_channels else {0: port.channel}
-        self._ids = ids
+        self._ids = port.sensor_ids()
         self._dongle = port.protocol == "yost2" and bool(port.ids_to_channels)
         self._writers: dict[int, ChannelWriter] = {}
         self._take_writers()
@@ -289,13 +303,23 @@ class PortReader:
         if p.protocol == "line":
             port.reset_input_buffer()
             return line_proto.LineParser(csv_order=p.csv_order), [], b""
+        if p.protocol == "teapot":
+            port.reset_input_buffer()
+            port.write(TEAPOT_WAKE_BYTE)
+            return teapot_proto.TeapotParser(), [], b""
+        slot = y.CMD_TARED_QUAT if p.tared else y.CMD_UNTARED_QUAT  # same numbers in Gen 3
+        if p.protocol == "yost3":
+            link3 = Yost3Link(port, cancel=self._stop)
+            link3.stop_streaming()
+            link3.set_up_streaming(y3.HEADER_STREAM, (slot,), p.rate_hz)
+            parser3 = y3.StreamParser(y3.HEADER_STREAM, (slot,), sensor_id=0)
+            return parser3, [], bytes(link3.stream_backlog)
         link = Yost2Link(port, cancel=self._stop)
         lids = sorted(self._ids) if self._dongle else []
         link.stop_streaming(lids)
         bits = y.HEADER_DONGLE if self._dongle else y.HEADER_SENSOR
         if p.header_checksum:
             bits |= y.HDR_CHECKSUM
-        slot = y.CMD_TARED_QUAT if p.tared else y.CMD_UNTARED_QUAT
         interval_us = round(1e6 / p.rate_hz)
         if self._dongle:
             link.set_headers(bits, bits)
@@ -310,6 +334,13 @@ class PortReader:
         return parser, warnings, bytes(link.stream_backlog)
 
     def _send_stop(self, port: serial.SerialBase) -> None:
+        if self.params.protocol == "yost3":
+            try:
+                port.write(y3.command(y3.CMD_STOP_STREAMING))
+                port.flush()
+            except Exception:  # the port may already be gone; stopping must not fail
+                pass
+            return
         if self.params.protocol != "yost2":
             return
         try:
@@ -326,9 +357,11 @@ class PortReader:
         remap = self._remap
         base = self._status  # counters of earlier connections; this parser's are added
         gaps: dict[int, TimestampGaps] | None = None
-        if self.params.protocol == "yost2":
+        if self.params.protocol in ("yost2", "yost3"):
             interval_us = 1e6 / self.params.rate_hz
             gaps = {ident: TimestampGaps(interval_us) for ident in writers}
+        teapot = self.params.protocol == "teapot"
+        last_wake = time.monotonic()
         bytes_in = 0
         unknown = 0
         last_publish = 0
@@ -349,6 +382,9 @@ class PortReader:
                     data, backlog = backlog, b""  # streamed while set-up replies were awaited
                 else:
                     data = port.read(port.in_waiting or 1)
+                if teapot and parser.frames == 0 and time.monotonic() - last_wake > TEAPOT_WAKE_S:
+                    port.write(TEAPOT_WAKE_BYTE)  # the board may have missed the first one
+                    last_wake = time.monotonic()
                 if not data:
                     continue
                 t_ns = time.monotonic_ns()
@@ -369,6 +405,8 @@ class PortReader:
                         r.device_t_us,
                         getattr(r, "accel", None),
                         getattr(r, "gyro", None),
+                        device_seq=getattr(r, "counter", None),
+                        device_seq_modulo=teapot_proto.COUNTER_MODULO,
                         missed=missed,
                     )
                 for ident, reason in parser.rejects:
