@@ -26,6 +26,7 @@ from imumocap.io.recording import (
     Recorder,
     Recording,
     RecordingWarning,
+    open_stream,
     read_recording,
     write_recording,
 )
@@ -492,7 +493,7 @@ def _header(**over) -> bytes:
     [
         (None, "no such recording"),
         (b"", "not an imumocap recording"),
-        (b"\x00\x01\x02binary junk" * 10, "not an imumocap recording"),
+        (b"\x00\x01\x02binary junk" * 10, r"not an imumocap recording \(bad magic\)"),
         (b"t_s,channel,qw,qx,qy,qz\n0,13,1,0,0,0\n", "CSV stream"),
         (MAGIC + b'{"format_version": 1', "header is truncated"),
         (MAGIC + b"{not json}\n", "not valid JSON"),
@@ -622,3 +623,53 @@ def test_malformed_event_in_a_valid_chunk_is_skipped(chunked) -> None:
     path.write_bytes(data[:off] + recmod.encode_chunk(b"E", bad.encode()) + data[off:])
     rec = read_recording(path)
     assert rec.events[-1] == (7e-9, "note", {}) and len(rec.events) == 2
+
+
+# -- open_stream: which reader a file goes to ------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("name", "content", "match"),
+    [
+        (
+            "garbage.imurec",
+            b"garbage\x00\xff\xfe",
+            r"garbage.imurec: not an imumocap recording \(bad",
+        ),
+        ("g.IMUREC", b"t_s,channel\n", r"not an imumocap recording \(bad magic; a CSV stream\?"),
+        ("damaged.bin", b"imumocap-recordinX\n{}\n", r"not an imumocap recording \(bad magic\)"),
+        ("torn.dat", MAGIC + b'{"format_version"', "recording header is truncated"),
+        ("garbage.bin", b"\x89PNG\r\n\x1a\n\x00\x00", "neither an imumocap recording nor a CSV"),
+        ("notes.txt", b"hello world\nno commas here\n", "neither an imumocap recording nor a CSV"),
+        ("latin1.csv", b"t_s;canal\n\xe9\xe8\n" * 3, "neither an imumocap recording nor a CSV"),
+        ("empty", b"", r"neither an imumocap recording nor a CSV stream \(empty file\)"),
+        ("typo.csv", b"t_s,chanel,qw,qx,qy,qz\n", "unknown column"),
+    ],
+)
+def test_open_stream_reports_the_right_format_error(
+    tmp_path: Path, name: str, content: bytes, match: str
+) -> None:
+    path = tmp_path / name
+    path.write_bytes(content)
+    with pytest.raises(RecordingError, match=match):
+        open_stream(path)
+
+
+def test_open_stream_reads_both_formats_whatever_their_names(tmp_path: Path) -> None:
+    rec = Recording.from_arrays([0.0, 0.01], [13, 14], [[1.0, 0, 0, 0], [0, 1.0, 0, 0]])
+    write_recording(rec, tmp_path / "native.dat")
+    from imumocap.io.csvstream import write_csv_stream
+
+    write_csv_stream(rec, tmp_path / "stream.log")
+    (tmp_path / "commented.txt").write_text(
+        "# logger v2\n\n" + (tmp_path / "stream.log").read_text()
+    )
+    for name in ("native.dat", "stream.log", "commented.txt"):
+        got = open_stream(tmp_path / name)
+        np.testing.assert_array_equal(got.channel, [13, 14], err_msg=name)
+        np.testing.assert_array_equal(got.q_ref_sensor, rec.q_ref_sensor, err_msg=name)
+    assert open_stream(tmp_path / "native.dat").header["format"] == "imumocap-recording"
+    with pytest.raises(RecordingError, match="no such file"):
+        open_stream(tmp_path / "missing.imurec")
+    with pytest.raises(RecordingError, match="is a folder"):
+        open_stream(tmp_path)

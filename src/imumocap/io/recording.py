@@ -801,10 +801,12 @@ def write_recording(
 def _read_header(data: Any, path: Path) -> tuple[dict[str, Any], int]:
     if bytes(data[: len(MAGIC)]) != MAGIC:
         start = bytes(data[:32])
+        if not start:
+            raise RecordingError(f"{path}: empty file (not an imumocap recording)")
         hint = ""
         if start[:4].lower().startswith(b"t_s") or b"," in start:
-            hint = " (a CSV stream? read it with read_csv_stream)"
-        raise RecordingError(f"{path}: not an imumocap recording{hint}")
+            hint = "; a CSV stream? read it with read_csv_stream"
+        raise RecordingError(f"{path}: not an imumocap recording (bad magic{hint})")
     end = data.find(b"\n", len(MAGIC), len(MAGIC) + MAX_HEADER_BYTES)
     if end < 0:
         raise RecordingError(f"{path}: recording header is truncated")
@@ -1021,6 +1023,69 @@ def _merge_ranges(problems: list[tuple[int, int, str]]) -> list[tuple[int, int]]
         else:
             out.append((a, b))
     return out
+
+
+#: Bytes :func:`open_stream` looks at to tell the formats apart.
+_SNIFF_BYTES = 4096
+
+
+def open_stream(path: str | os.PathLike[str]) -> Recording:
+    """Read a native recording or a CSV stream, telling them apart by content and name.
+
+    A file that starts with the recording magic, or whose name ends in ``.imurec``, or that
+    starts like the magic (``imumocap``), is read as a recording, so a damaged one reports the
+    recording's own error (bad magic, damaged header). Other text whose first line looks like
+    a CSV header (it has a comma) is read as a CSV stream, with that reader's line-numbered
+    errors. Anything else is neither.
+
+    Raises
+    ------
+    RecordingError
+        Missing file, a folder, a damaged recording, a bad CSV stream, or a file that is
+        neither an imumocap recording nor a CSV stream.
+    """
+    p = Path(path)
+    try:
+        with open(p, "rb") as fh:
+            head = fh.read(_SNIFF_BYTES)
+    except FileNotFoundError:
+        raise RecordingError(f"{p}: no such file") from None
+    except IsADirectoryError:
+        raise RecordingError(f"{p}: is a folder, not a recording") from None
+    except OSError as e:
+        raise RecordingError(f"{p}: cannot read: {e.strerror}") from None
+    if (
+        head.startswith(MAGIC)
+        or p.suffix.lower() == EXTENSION
+        or head.startswith(MAGIC[:8])  # "imumocap": a recording whose magic line is damaged
+    ):
+        return read_recording(p)
+    neither = f"{p}: neither an imumocap recording nor a CSV stream"
+    if not head:
+        raise RecordingError(f"{neither} (empty file)")
+    if not _looks_like_csv(head):
+        raise RecordingError(neither)
+    from imumocap.io.csvstream import read_csv_stream  # imports this module
+
+    return read_csv_stream(p)
+
+
+def _looks_like_csv(head: bytes) -> bool:
+    """Whether the first bytes are text whose first row (after comments) has a comma."""
+    if b"\0" in head:
+        return False
+    try:
+        text = head.decode("utf-8-sig")
+    except UnicodeDecodeError as e:
+        if e.start < len(head) - 3:  # not just a character cut by the sniff window
+            return False
+        text = head[: e.start].decode("utf-8-sig")
+    for line in text.splitlines():
+        s = line.strip()
+        if s and not s.startswith("#"):
+            return "," in s
+    # Only comments and blank lines so far: text, let the CSV reader decide.
+    return True
 
 
 def is_recording(path: str | os.PathLike[str]) -> bool:
