@@ -3,18 +3,21 @@
 Golden images live in ``tests/render/golden/``. To (re)write them after an intended change of
 the picture, run ``IMUMOCAP_UPDATE_GOLDEN=1 python -m pytest tests/render`` and LOOK at the PNGs
 before committing them. On a mismatch the actual, expected and difference images are written
-to ``tests/render/_failed/``.
+to ``tests/render/_failed/``. The tolerances are justified below with figures measured by
+``measure_golden_tolerance.py``; test_scene.py proves that they catch any one bone turned by
+10 degrees.
 """
 
 from __future__ import annotations
 
 import os
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 import pytest
 
-from imumocap.bones import BONE_INDEX, BONES, JOINT_INDEX
+from imumocap.bones import BONE_INDEX, BONE_JOINTS, BONES, JOINT_INDEX
 from imumocap.geometry import quat
 from imumocap.render.camera import Camera
 from imumocap.skeleton.model import Skeleton
@@ -25,34 +28,86 @@ HERE = Path(__file__).resolve().parent
 GOLDEN = HERE / "golden"
 FAILED = HERE / "_failed"
 
-# Golden-image tolerance. On one machine llvmpipe is bit-exact from run to run (measured: zero
-# differing pixels over repeated runs), so any real change of the picture (a moved limb, a lost
-# shadow, a colour change of a body part) changes hundreds of pixels by far more than these
-# limits. What we allow for is drift between Mesa/LLVM versions on other machines: rounding in
-# rasterisation and interpolation moves edge pixels by a little and changes flat colours by a
-# level or two. So: mean absolute difference at most 1.0 (of 255) over all channels, and at most
-# 0.5 % of the pixels may differ by more than 48 in some channel (a sliver of edge pixels at
-# 160x120 is ~100 pixels; one wrongly placed forearm is several hundred).
-MEAN_ABS_TOL = 1.0
-BIG_DIFF_LEVEL = 48
-BIG_DIFF_FRACTION = 0.005
+# Golden-image tolerance. Every figure below is measured by measure_golden_tolerance.py (run
+# it after changing the cameras, the size or the renderer; figures: llvmpipe, 320x240, 4x MSAA,
+# worst over the six avatar goldens).
+#
+# * Run to run, in one process and in a fresh interpreter: 0 differing pixels (bit-exact).
+# * What we must tolerate is drift between Mesa/LLVM versions, which cannot be measured on one
+#   machine. Stand-ins: a camera shift of 1/16 px (the subpixel grid of llvmpipe's rasteriser;
+#   a change of rasterisation rules moves edges by about that), 1/8 and 1/4 px (generous), and
+#   +-2 levels of seeded noise on every channel (shading-precision drift).
+# * What we must catch: any one bone turned by 10 degrees (test_every_bone_turned_10_degrees_
+#   fails_the_goldens).
+#
+# A pixel is "changed" when some channel differs by more than PIXEL_LEVEL = 32 (of 255): the
+# +-2 noise changes no pixel at level 8 already, and the bone turns keep more of their signal
+# at 32 than the sub-pixel shifts do (pixels changed by > 32: 1/16 px shift <= 0.082 %, 1/8 px
+# <= 0.115 %, 1/4 px <= 0.228 %; the weakest bone, the left forearm in the stride, 0.193 %).
+# Plain changed-pixel counts do not separate the two: a sub-pixel shift touches every outline a
+# little. They differ in shape: drift changes 1-pixel slivers along the edges, a moved bone
+# changes bands several pixels wide. So the main limit counts only changed pixels that belong
+# to a fully changed 2x2 block ("block pixels"):
+#   1/16 px shift <= 0.020 %, 1/8 px <= 0.018 %, 1/4 px <= 0.033 %, MSAA off <= 0.046 %;
+#   weakest 10-degree bone turn (best of the two cameras) 0.145 % (111 px).
+# BLOCK_FRACTION = 0.06 % (46 px) sits 1.8x above the 1/4 px shift and 3x above the 1/16 px
+# shift, and 2.4x below the weakest bone turn. A second, looser limit on all changed pixels
+# catches thin features (an edge, a beam) appearing or vanishing: CHANGED_FRACTION = 0.25 %
+# is above the 1/4 px shift (0.228 %), below MSAA off (0.523 %: the goldens need 4x MSAA, their
+# tests skip without it). The mean absolute difference catches a global colour or lighting
+# change below PIXEL_LEVEL: the +-2 noise gives 1.20, a uniform 2-level shift 2.0, so 2.5.
+PIXEL_LEVEL = 32
+BLOCK_FRACTION = 0.0006
+CHANGED_FRACTION = 0.0025
+MEAN_ABS_TOL = 2.5
 
-#: The fixed golden-image camera: in front of the avatar and to its right, looking at the hips.
-GOLDEN_CAMERA = Camera(np.array([1.35, 2.3, 1.35]), np.array([0.0, 0.0, 0.85]), fov_deg=50.0)
-GOLDEN_SIZE = (160, 120)
+#: The golden-image size: a forearm with its hand is ~11 px wide and ~40 px long in it.
+GOLDEN_SIZE = (320, 240)
+#: The fixed golden-image cameras, front three-quarter views from the avatar's right and from
+#: its left (the avatar faces +Y, +X is its right), so no bone is hidden behind the body in
+#: both. Both look at the hips from 3.4 m; the framing keeps every pose of the goldens inside
+#: the image with at least 10 px to spare.
+GOLDEN_CAMERAS = {
+    "front_right": Camera(np.array([1.7, 2.6, 1.45]), np.array([0.0, 0.0, 0.72]), fov_deg=36.0),
+    "front_left": Camera(np.array([-1.7, 2.6, 1.45]), np.array([0.0, 0.0, 0.72]), fov_deg=36.0),
+}
+GOLDEN_CAMERA = GOLDEN_CAMERAS["front_right"]
+#: The multisample count the goldens are rendered with (what a GPU user sees).
+GOLDEN_SAMPLES = 4
 
 
-def pose_from_rotations(skeleton: Skeleton, rotvec_deg: dict[str, tuple[float, float, float]]) -> Pose:  # fmt: skip
-    """A pose from world-frame rotation vectors (degrees) of some bones (others: attention),
-    placed by Eq. 9 from the root and then lifted so the lower ankle is at ankle height."""
-    q = np.tile(quat.IDENTITY, (len(BONES), 1))
-    for bone, rv in rotvec_deg.items():
-        q[BONE_INDEX[bone]] = quat.from_rotvec(np.radians(rv))
+def pose_from_quaternions(skeleton: Skeleton, q_world_bone: np.ndarray) -> Pose:
+    """A pose of the rotations ``q_world_bone (10, 4)``, placed by Eq. 9 from the root and then
+    lifted so the lower ankle is at ankle height."""
+    q = np.asarray(q_world_bone, dtype=np.float64)
     p = forward_kinematics(skeleton, q, (0.0, 0.0, skeleton.leg_height_m))
     ankles = p[[JOINT_INDEX["ankle_l"], JOINT_INDEX["ankle_r"]], 2]
     p = p + np.array([0.0, 0.0, skeleton.ankle_height_m - ankles.min()])
     planted = 0 if ankles[0] <= ankles[1] else 1
     return Pose(q, p, planted)
+
+
+def pose_from_rotations(skeleton: Skeleton, rotvec_deg: dict[str, tuple[float, float, float]]) -> Pose:  # fmt: skip
+    """A pose from world-frame rotation vectors (degrees) of some bones (others: attention),
+    placed as :func:`pose_from_quaternions` does."""
+    q = np.tile(quat.IDENTITY, (len(BONES), 1))
+    for bone, rv in rotvec_deg.items():
+        q[BONE_INDEX[bone]] = quat.from_rotvec(np.radians(rv))
+    return pose_from_quaternions(skeleton, q)
+
+
+def bone_turned_in_view(skeleton: Skeleton, pose: Pose, bone: str, camera: Camera, angle_deg: float) -> Pose:  # fmt: skip
+    """``pose`` with one bone turned by ``angle_deg`` about the world axis perpendicular to the
+    bone and to the camera's line of sight to the bone's middle: the turn that moves the bone
+    most across the picture. The other bones keep their world rotations (children move with
+    the bone's tip, by Eq. 9) and the pose is re-placed on the floor."""
+    base, tip = (pose.joint(j) for j in BONE_JOINTS[bone])
+    axis = np.cross(tip - base, 0.5 * (base + tip) - np.asarray(camera.eye_world))
+    axis = axis / np.linalg.norm(axis)
+    q = np.array(pose.q_world_bone, dtype=np.float64)
+    i = BONE_INDEX[bone]
+    q[i] = quat.multiply(quat.from_axis_angle(axis, np.radians(angle_deg)), q[i])
+    return pose_from_quaternions(skeleton, q)
 
 
 #: The calibration's modified T-pose (config/imumocap.yaml: calibration.tpose_rotvec_deg).
@@ -98,10 +153,53 @@ def _load(path: Path) -> np.ndarray:
     return np.asarray(Image.open(path).convert("RGB"))
 
 
-def image_difference(actual: np.ndarray, expected: np.ndarray) -> tuple[float, float]:
-    """(mean absolute difference, fraction of pixels off by more than BIG_DIFF_LEVEL)."""
+def _in_full_blocks(mask: np.ndarray) -> np.ndarray:
+    """Pixels of ``mask`` that belong to some 2x2 block all of whose pixels are in ``mask``."""
+    block = mask[:-1, :-1] & mask[1:, :-1] & mask[:-1, 1:] & mask[1:, 1:]
+    out = np.zeros_like(mask)
+    out[:-1, :-1] |= block
+    out[1:, :-1] |= block
+    out[:-1, 1:] |= block
+    out[1:, 1:] |= block
+    return out
+
+
+class ImageComparison(NamedTuple):
+    """How far a render is from its expected image (see the tolerance comment at the top)."""
+
+    #: Fraction of pixels changed (a channel off by > PIXEL_LEVEL) inside fully changed 2x2 blocks.
+    block_fraction: float
+    #: Fraction of pixels changed.
+    changed_fraction: float
+    #: Mean absolute difference over all pixels and channels (of 255).
+    mean_abs: float
+
+    @property
+    def matches(self) -> bool:
+        return (
+            self.block_fraction <= BLOCK_FRACTION
+            and self.changed_fraction <= CHANGED_FRACTION
+            and self.mean_abs <= MEAN_ABS_TOL
+        )
+
+    def describe(self) -> str:
+        return (
+            f"{100 * self.block_fraction:.3f} % of pixels in changed 2x2 blocks (limit "
+            f"{100 * BLOCK_FRACTION:.3f} %), {100 * self.changed_fraction:.3f} % changed by > "
+            f"{PIXEL_LEVEL} (limit {100 * CHANGED_FRACTION:.3f} %), mean abs diff "
+            f"{self.mean_abs:.3f} (limit {MEAN_ABS_TOL})"
+        )
+
+
+def compare_images(actual: np.ndarray, expected: np.ndarray) -> ImageComparison:
+    """Compare two ``(H, W, 3)`` uint8 renders of one shape with the golden tolerances."""
+    if actual.shape != expected.shape:
+        raise ValueError(f"image shape {actual.shape} is not {expected.shape}")
     d = np.abs(actual.astype(np.int16) - expected.astype(np.int16))
-    return float(d.mean()), float((d.max(axis=-1) > BIG_DIFF_LEVEL).mean())
+    changed = d.max(axis=-1) > PIXEL_LEVEL
+    return ImageComparison(
+        float(_in_full_blocks(changed).mean()), float(changed.mean()), float(d.mean())
+    )
 
 
 def write_failure(name: str, actual: np.ndarray, expected: np.ndarray) -> Path:
@@ -121,13 +219,11 @@ def assert_images_close(name: str, actual: np.ndarray, expected: np.ndarray) -> 
     if actual.shape != expected.shape:
         write_failure(name, actual, np.zeros_like(actual))
         pytest.fail(f"{name}: image shape {actual.shape} is not {expected.shape}")
-    mean, big = image_difference(actual, expected)
-    if mean > MEAN_ABS_TOL or big > BIG_DIFF_FRACTION:
+    result = compare_images(actual, expected)
+    if not result.matches:
         folder = write_failure(name, actual, expected)
         pytest.fail(
-            f"{name}: mean abs diff {mean:.3f} (limit {MEAN_ABS_TOL}), {100 * big:.2f} % of "
-            f"pixels off by > {BIG_DIFF_LEVEL} (limit {100 * BIG_DIFF_FRACTION} %); "
-            f"see {folder}/{name}_{{actual,expected,diff}}.png"
+            f"{name}: {result.describe()}; see {folder}/{name}_{{actual,expected,diff}}.png"
         )
 
 
@@ -141,3 +237,8 @@ def assert_matches_golden(name: str, actual: np.ndarray) -> None:
         _save(actual, FAILED / f"{name}_actual.png")
         pytest.fail(f"no golden image {path}; run with IMUMOCAP_UPDATE_GOLDEN=1 to create it")
     assert_images_close(name, actual, _load(path))
+
+
+def load_golden(name: str) -> np.ndarray:
+    """The golden image ``golden/<name>.png`` as ``(H, W, 3)`` uint8."""
+    return _load(GOLDEN / f"{name}.png")

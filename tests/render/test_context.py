@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from render_helpers import GOLDEN_CAMERA, assert_images_close, image_difference
+from render_helpers import GOLDEN_CAMERA, assert_images_close, compare_images
 
 from imumocap.errors import RenderError
 from imumocap.render.context import HEADLESS_HINT, create_window
@@ -83,12 +83,35 @@ def test_image_comparison_fails_and_writes_pngs(tmp_path, monkeypatch):
 
     monkeypatch.setattr(render_helpers, "FAILED", tmp_path)
     rng = np.random.default_rng(1)
-    a = rng.integers(0, 256, (40, 50, 3), dtype=np.uint8)
-    assert image_difference(a, a) == (0.0, 0.0)
-    b = a.copy()
-    b[10:20, 10:20] = 255 - b[10:20, 10:20]  # a 10x10 patch changed: 5 % of the pixels
-    with pytest.raises(pytest.fail.Exception, match="mean abs diff"):
-        assert_images_close("probe", b, a)
+    a = rng.integers(0, 256, (240, 320, 3), dtype=np.uint8)
+    assert compare_images(a, a) == (0.0, 0.0, 0.0)
+    assert compare_images(a, a).matches
+    assert_images_close("same", a, a)
+
+    def flipped(rows, cols):
+        b = a.copy()
+        b[rows, cols] = 255 - b[rows, cols]  # every flipped pixel is off by far more than 32
+        return b
+
+    # A 1-pixel sliver along an edge (150 px, 0.2 %): rasterisation drift, tolerated.
+    sliver = compare_images(flipped(slice(100, 101), slice(20, 170)), a)
+    assert sliver.block_fraction == 0.0 and sliver.matches
+    # The same sliver twice as long (0.4 %): too many changed pixels.
+    assert not compare_images(flipped(slice(100, 101), slice(20, 320)), a).matches
+    # A 7x7 patch (49 px, 0.064 %): a moved part, caught by the block limit alone.
+    patch = compare_images(flipped(slice(10, 17), slice(10, 17)), a)
+    assert patch.block_fraction == pytest.approx(49 / (240 * 320))
+    assert patch.changed_fraction <= render_helpers.CHANGED_FRACTION and not patch.matches
+    # A patch of 6x6 (36 px) is within the block limit.
+    assert compare_images(flipped(slice(10, 16), slice(10, 16)), a).matches
+    # A uniform change of 3 levels everywhere: below the pixel level, caught by the mean.
+    dim = compare_images(np.clip(a.astype(int) + 3, 0, 255).astype(np.uint8), a)
+    assert dim.changed_fraction == 0.0 and not dim.matches
+    with pytest.raises(ValueError, match="shape"):
+        compare_images(a[:10], a)
+
+    with pytest.raises(pytest.fail.Exception, match="changed 2x2 blocks"):
+        assert_images_close("probe", flipped(slice(10, 17), slice(10, 17)), a)
     assert {p.name for p in tmp_path.iterdir()} == {
         "probe_actual.png", "probe_expected.png", "probe_diff.png"
     }  # fmt: skip

@@ -2,17 +2,24 @@
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pytest
 from render_helpers import (
     GOLDEN_CAMERA,
+    GOLDEN_CAMERAS,
+    GOLDEN_SAMPLES,
     GOLDEN_SIZE,
     assert_matches_golden,
+    bone_turned_in_view,
+    compare_images,
+    load_golden,
     pose_from_rotations,
     write_failure,
 )
 
-from imumocap.bones import BONE_INDEX
+from imumocap.bones import BONE_INDEX, BONE_JOINTS, BONES, PARENT
 from imumocap.errors import RenderError
 from imumocap.geometry import quat
 from imumocap.render.camera import Camera
@@ -162,7 +169,7 @@ def test_the_real_game_state_draws_as_it_is():
 
 
 def _render(gl_target, skeleton, pose, camera=GOLDEN_CAMERA, game=None, size=GOLDEN_SIZE,
-            samples=4):  # fmt: skip
+            samples=GOLDEN_SAMPLES):  # fmt: skip
     target = gl_target(*size, samples=samples)
     r = Renderer(target, skeleton, RenderParams())
     r.draw(pose, camera, game)
@@ -171,13 +178,29 @@ def _render(gl_target, skeleton, pose, camera=GOLDEN_CAMERA, game=None, size=GOL
     return img
 
 
+class _Painter:
+    """One golden-sized target and renderer for many renders (a test's many poses)."""
+
+    def __init__(self, gl_target, skeleton) -> None:
+        self.target = gl_target(*GOLDEN_SIZE, samples=GOLDEN_SAMPLES)
+        if self.target.samples != GOLDEN_SAMPLES:
+            pytest.skip(f"the goldens are {GOLDEN_SAMPLES}x multisampled; this context offers "
+                        f"{self.target.samples}")  # fmt: skip
+        self.renderer = Renderer(self.target, skeleton, RenderParams())
+
+    def __call__(self, pose, camera, game=None) -> np.ndarray:
+        self.renderer.draw(pose, camera, game)
+        return self.target.read_pixels()
+
+
 @pytest.mark.gl
+@pytest.mark.parametrize("camera", list(GOLDEN_CAMERAS))
 @pytest.mark.parametrize("name", ["attention", "tpose", "stride"])
-def test_avatar_matches_golden_image(gl_target, skeleton, poses, name):
-    img = _render(gl_target, skeleton, poses[name])
+def test_avatar_matches_golden_image(gl_target, skeleton, poses, name, camera):
+    img = _Painter(gl_target, skeleton)(poses[name], GOLDEN_CAMERAS[camera])
     assert img.shape == (GOLDEN_SIZE[1], GOLDEN_SIZE[0], 3)
     assert img.dtype == np.uint8
-    assert_matches_golden(f"avatar_{name}", img)
+    assert_matches_golden(f"avatar_{name}_{camera}", img)
 
 
 @pytest.mark.gl
@@ -191,12 +214,39 @@ def test_game_scene_matches_golden_image(gl_target, skeleton):
     from imumocap.render.camera import third_person
 
     cam = third_person(aim.p_world_joint, skeleton.height_m)
-    img = _render(gl_target, skeleton, aim, cam, game)
+    img = _Painter(gl_target, skeleton)(aim, cam, game)
     assert_matches_golden("game_third_person", img)
 
 
 @pytest.mark.gl
+@pytest.mark.parametrize("name", ["attention", "tpose", "stride"])
+def test_every_bone_turned_10_degrees_fails_the_goldens(gl_target, skeleton, poses, name):
+    """The goldens are sensitive enough to catch one wrong bone: each of the ten bones turned
+    by 10 degrees (about the axis perpendicular to it and to the line of sight) fails the
+    comparison with the pose's goldens, while the unchanged pose, re-rendered, passes."""
+    if os.environ.get("IMUMOCAP_UPDATE_GOLDEN") == "1":
+        pytest.skip("goldens are being rewritten")
+    paint = _Painter(gl_target, skeleton)
+    golden = {cam: load_golden(f"avatar_{name}_{cam}") for cam in GOLDEN_CAMERAS}
+    for cam, camera in GOLDEN_CAMERAS.items():
+        same = compare_images(paint(poses[name], camera), golden[cam])
+        assert same.matches, f"{name}/{cam} re-rendered: {same.describe()}"
+    missed = []
+    for bone in BONES:
+        results = {}
+        for cam, camera in GOLDEN_CAMERAS.items():
+            turned = bone_turned_in_view(skeleton, poses[name], bone, camera, 10.0)
+            results[cam] = compare_images(paint(turned, camera), golden[cam])
+        if all(r.matches for r in results.values()):
+            missed.append(
+                f"{bone}: " + "; ".join(f"{c}: {r.describe()}" for c, r in results.items())
+            )
+    assert not missed, f"{name}: goldens pass a bone turned by 10 degrees:\n" + "\n".join(missed)
+
+
+@pytest.mark.gl
 def test_rendering_is_deterministic(gl_target, skeleton, poses):
+    # Bit-exact from run to run (what the golden tolerances rely on), on fresh targets.
     a = _render(gl_target, skeleton, poses["stride"])
     b = _render(gl_target, skeleton, poses["stride"])
     assert np.array_equal(a, b)
@@ -209,44 +259,85 @@ def _projected_box(camera: Camera, points: np.ndarray, size, pad: int) -> tuple[
     return c0, r0, c1, r1
 
 
+def _hull_mask(camera: Camera, points: np.ndarray, size, pad: int) -> np.ndarray:
+    """Pixels ``(H, W)`` covered by the projected convex hull of world points, grown by ``pad``
+    pixels (the picture of a convex body is the hull of its corners' pictures)."""
+    from PIL import Image, ImageDraw
+    from scipy.ndimage import binary_dilation
+    from scipy.spatial import ConvexHull
+
+    px = camera.project(points, *size)[:, :2]
+    hull = px[ConvexHull(px).vertices]
+    img = Image.new("1", size, 0)
+    ImageDraw.Draw(img).polygon([tuple(v) for v in hull], fill=1, outline=1)
+    return binary_dilation(np.asarray(img, dtype=bool), np.ones((2 * pad + 1, 2 * pad + 1)))
+
+
+def _moving_parts(bone: str) -> set[str]:
+    """Names of the avatar parts that move when ``bone`` turns: its own and its descendants'
+    bodies and the joint spheres at their tips (the base joint stays put)."""
+    bones = {bone}
+    while True:
+        more = {b for b, parent in PARENT.items() if parent in bones} - bones
+        if not more:
+            break
+        bones |= more
+    return bones | {"joint_" + BONE_JOINTS[b][1] for b in bones}
+
+
 @pytest.mark.gl
-def test_rotating_only_the_right_upper_arm_changes_only_the_arm_and_its_shadow(
-    gl_target, skeleton, poses
+@pytest.mark.parametrize(
+    ("bone", "rotvec_deg", "camera"),
+    [
+        ("upper_arm_r", (0.0, -70.0, 0.0), "front_right"),
+        ("forearm_l", (60.0, 0.0, 0.0), "front_left"),
+        ("thigh_r", (40.0, 0.0, 0.0), "front_right"),
+        ("shin_l", (-70.0, 0.0, 0.0), "front_left"),
+    ],
+)
+def test_turning_one_bone_changes_only_its_limb_and_their_shadow(
+    gl_target, skeleton, poses, bone, rotvec_deg, camera
 ):
-    size = (200, 150)
-    camera = Camera(np.array([1.2, 3.4, 1.6]), np.array([0.0, 0.0, 0.9]), fov_deg=50.0)
+    cam = GOLDEN_CAMERAS[camera]
+    size = GOLDEN_SIZE
     before = poses["attention"]
-    after = pose_from_rotations(skeleton, {"upper_arm_r": (0.0, -70.0, 0.0)})
-    # Same root (the arm does not move the feet), so both poses share everything but the arm.
+    after = pose_from_rotations(skeleton, {bone: rotvec_deg})
+    # Same root and the same lowest ankle (the turn does not lift the body), so both poses share
+    # everything but the turned limb.
     np.testing.assert_allclose(before.joint("pelvis"), after.joint("pelvis"), atol=1e-12)
-    img_a = _render(gl_target, skeleton, before, camera, size=size)
-    img_b = _render(gl_target, skeleton, after, camera, size=size)
+    paint = _Painter(gl_target, skeleton)
+    img_a = paint(before, cam)
+    img_b = paint(after, cam)
     changed = np.any(img_a != img_b, axis=-1)
 
-    # Allowed region: the right arm's parts (upper arm, forearm with hand and laser, elbow and
-    # wrist spheres) in both poses, and their shadow volume down to the floor along the light.
+    # Allowed region: for each of the limb's parts (the bone and its children with their tip
+    # joints) in both poses, the picture of its shadow volume: the convex hull of the part's
+    # corners and of their shadows on the floor along the light, grown by 2 px. The shadow
+    # map's bilinear compare softens the shadow's edge by a texel, so the floor points are
+    # spread by two texels (2 x 6 m / 512 = 2.3 cm) each way.
+    params = RenderParams()
+    spread = 2.0 * params.shadow_extent_m / params.shadow_map_px
+    around = np.array([[sx, sy, 0.0] for sx in (-1, 1) for sy in (-1, 1)]) * spread
     dims = BodyDims.of(skeleton)
     allowed = np.zeros_like(changed)
-    arm_parts = {"upper_arm_r", "forearm_r", "joint_elbow_r", "joint_wrist_r"}
+    parts = _moving_parts(bone)
     for pose in (before, after):
         b = avatar_bodies(pose.q_world_bone, pose.p_world_joint, dims)
-        rows = b.array()[[i for i, n in enumerate(b.names) if n in arm_parts]]
-        corners = body_corners_world(rows).reshape(-1, 3)
-        ground = corners - corners[:, 2:3] / LIGHT_DIR_WORLD[2] * LIGHT_DIR_WORLD
-        c0, r0, c1, r1 = _projected_box(camera, corners, size, pad=2)
-        allowed[max(r0, 0) : r1, max(c0, 0) : c1] = True
-        c0, r0, c1, r1 = _projected_box(camera, np.vstack([corners, ground]), size, pad=2)
-        allowed[max(r0, 0) : r1, max(c0, 0) : c1] = True
+        rows = b.array()[[i for i, n in enumerate(b.names) if n in parts]]
+        for corners in body_corners_world(rows).reshape(len(rows), -1, 3):
+            ground = corners - corners[:, 2:3] / LIGHT_DIR_WORLD[2] * LIGHT_DIR_WORLD
+            ground = (ground[:, None, :] + around[None]).reshape(-1, 3)
+            allowed |= _hull_mask(cam, np.vstack([corners, ground]), size, pad=2)
     outside = changed & ~allowed
     # The check means something only if the allowed region is a small part of the image.
     assert allowed.mean() < 0.25
     if outside.any():
         marked = img_b.copy()
         marked[outside] = (255, 0, 255)
-        write_failure("arm_only", marked, img_a)
-        pytest.fail(f"{int(outside.sum())} pixels changed outside the right arm and its shadow")
-    # And the arm did visibly move (so the check above is not vacuous).
-    assert changed.sum() > 150
+        write_failure(f"only_{bone}", marked, img_a)
+        pytest.fail(f"{int(outside.sum())} pixels changed outside the {bone} limb and its shadow")
+    # And the limb did visibly move (so the check above is not vacuous).
+    assert changed.sum() > 400
 
 
 @pytest.mark.gl
