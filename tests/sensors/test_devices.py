@@ -89,3 +89,123 @@ def test_sim_command_prints_path_and_config(capsys):
     assert "Simulated yost-dongle on /" in out
     assert "ids_to_channels: {0: 13, 1: 14}" in out
     assert cli.main(["sim", "line", "--motion", "nope", "--seconds", "0"]) == 3
+
+
+# ---------------------------------------------------------------------------------------------
+# Gen 3: USB ids, the settings probe, <KEY_ERROR>
+
+from imumocap.errors import DeviceError  # noqa: E402
+from imumocap.sensors import simulators as sim  # noqa: E402
+from imumocap.sensors import transports  # noqa: E402
+
+
+@pytest.mark.parametrize(
+    ("pid", "gen", "name"),
+    [
+        (0x1000, 2, "Gen-2 bootloader"),
+        (0x1020, 2, "Gen-2 wireless dongle"),
+        (0x3010, 3, "Gen-3 USB sensor (yost3)"),
+        (0x3040, 3, "Gen-3 embedded sensor"),
+        (0x3180, 3, "Gen-3 WT device"),
+        (0x3777, 3, "Gen-3 device 0x3777"),
+        (0x7010, 3, "Gen-3"),  # pid & 0x3000 == 0x3000
+        (0x2010, None, "unknown product"),
+        (0x1070, None, "unknown product"),
+    ],
+)
+def test_generation_from_usb_ids(pid, gen, name):
+    assert devices.generation(0x2476, pid) == gen
+    assert name in devices.known_device(0x2476, pid)
+    assert devices.generation(0x0403, pid) is None
+
+
+def test_probe_gen3_simulator_and_auto_detection():
+    info = devices.probe("yostsim://wired3")
+    assert info["generation"] == 3
+    assert info["serial"] == f"{sim.SERIAL_WIRED3:016X}"
+    assert (info["firmware"], info["hardware"]) == (sim.FIRMWARE3, sim.HARDWARE3)
+    # A bare device path: the Gen-3 settings query goes first; a Gen-2 device ignores it.
+    for device, gen in ((sim.YostDevice("wired"), 2), (sim.Yost3Device(), 3)):
+        with sim.PtyServer(device) as server:
+            info = devices.probe(server.path)
+        assert info["generation"] == gen
+    with sim.PtyServer(sim.LineEmitter()) as server:
+        with pytest.raises(DeviceError, match="not a 3-Space device"):
+            devices.probe(server.path)
+    with pytest.raises(DeviceError, match="Gen-3"):
+        devices.probe("yostsim://wired", generation=3)
+
+
+class _KeyErrorDevice(sim.Yost3Device):
+    """Knows no version_hardware; answers a single <KEY_ERROR> for a query with any unknown key."""
+
+    def _setting(self, key):
+        return None if key == "version_hardware" else super()._setting(key)
+
+    def _read_settings(self, line):
+        if any(self._setting(k) is None for k in line.split(";")):
+            return b"<KEY_ERROR>\n"
+        return super()._read_settings(line)
+
+
+def _link(device):
+    server = sim.PtyServer(device).start()
+    port = transports.open_port(server.path)
+    return server, port, devices.Yost3Link(port)
+
+
+def test_gen3_probe_handles_key_error_key_by_key():
+    dev = _KeyErrorDevice()
+    server, port, link = _link(dev)
+    try:
+        info = link.identify()
+    finally:
+        port.close()
+        server.close()
+    assert info["hardware"] == "unknown" and info["firmware"] == sim.FIRMWARE3
+    # The whole query, then each key once.
+    queries = [c for s, _, c in dev.commands if s == ord("?")]
+    assert queries == [
+        "serial_number;version_firmware;version_hardware",
+        "serial_number",
+        "version_firmware",
+        "version_hardware",
+    ]
+
+
+def test_gen3_link_reports_refused_settings_and_failed_commands():
+    server, port, link = _link(sim.Yost3Device())
+    try:
+        with pytest.raises(DeviceError, match=r"1 of 2 accepted \(first refused: stream_hz\)"):
+            link.write_settings({"header": 0x2E, "stream_hz": 5000})
+        assert link.header_bits == 0  # not recorded: the line as a whole failed
+        link.write_settings({"header": 0x2F})
+        with pytest.raises(DeviceError, match="command 153 failed"):
+            link.request(0x99)
+        assert len(link.request(6)) == 16
+    finally:
+        port.close()
+        server.close()
+
+
+def test_devices_command_probes_gen3_by_pid(monkeypatch, capsys):
+    fake_ports(
+        monkeypatch,
+        [SimpleNamespace(device="yostsim://wired3", vid=0x2476, pid=0x3010, description="")],
+    )
+    assert cli.main(["devices", "--probe"]) == 0
+    out = capsys.readouterr().out
+    assert "[2476:3010]  Yost 3-Space Gen-3 USB sensor (yost3)" in out
+    assert f"Gen-3, serial {sim.SERIAL_WIRED3:016X}, firmware {sim.FIRMWARE3}" in out
+    assert cli.main(["devices", "--json", "--gen", "3", "--url", "yostsim://wired3"]) == 0
+    (entry,) = json.loads(capsys.readouterr().out)
+    assert entry["probe"]["generation"] == 3
+
+
+def test_sim_command_gen3_and_teapot(capsys):
+    assert cli.main(["sim", "yost3-wired", "--seconds", "0.05"]) == 0
+    out = capsys.readouterr().out
+    assert "Simulated yost3-wired on /" in out and "protocol: yost3\n      channel: 13" in out
+    assert cli.main(["sim", "teapot", "--sensors", "3", "--seconds", "0.05"]) == 0
+    out = capsys.readouterr().out
+    assert "protocol: teapot\n      channel: 13\n      ids_to_channels: {1: 14, 2: 15}" in out

@@ -240,3 +240,175 @@ def test_an_unexpected_error_is_reported_and_retried(monkeypatch):
         st = r.wait_status(lambda s: s.failures >= 2)
     assert st is not None
     assert st.error == "unexpected ZeroDivisionError: parser bug"
+
+
+# ---------------------------------------------------------------------------------------------
+# Gen-3 sensors and teapot boards
+
+from imumocap.sensors.protocols import teapot as tp  # noqa: E402
+from imumocap.sensors.protocols import yost3 as y3  # noqa: E402
+from imumocap.sensors.simulators import TeapotEmitter, Yost3Device  # noqa: E402
+
+
+def test_gen3_wired_over_pty_into_buffer(waiter_for):
+    dev = Yost3Device()
+    buf = LatestSampleBuffer([13])
+    waiter = waiter_for(buf)
+    with PtyServer(dev) as srv:
+        port = PortParams(url=srv.path, protocol="yost3", channel=13, rate_hz=250.0)
+        with PortReader(port, buf) as reader:
+            assert reader.streaming.wait(5.0), reader.status()
+            assert waiter.wait_more([13], 100, timeout_s=10.0)
+            snap = buf.snapshot()
+            st = reader.status()
+            n_before = len(dev.commands)
+        # Stopping sends F7 56 56.
+        assert dev.wait_command(y3.CMD_STOP_STREAMING, after=n_before)
+    assert st.state == "streaming" and st.error == ""
+    assert st.garbage_bytes == 0 and st.checksum_errors == 0 and st.invalid == 0
+    # Set up as documented: stop, one settings line, headered start.
+    assert dev.commands[0] == (y3.START_COMMAND, None, y3.CMD_STOP_STREAMING)
+    assert dev.settings_written[0] == {"header": "46", "stream_slots": "6,255", "stream_hz": "250"}
+    assert (y3.START_COMMAND_HEADER, None, y3.CMD_START_STREAMING) in dev.commands
+    assert dev.header_bits == y3.HEADER_STREAM and dev.slots == (y3.CMD_UNTARED_QUAT,)
+    # The quaternion agrees with the motion source at the device timestamp.
+    s = snap.sample(13)
+    assert s is not None and s.device_t_us is not None
+    t_s = ((s.device_t_us - dev.t0_ns // 1000) % 2**32) * 1e-6
+    quat.assert_quat_close(np.array(s.q_ref_sensor), dev.motion(t_s)[0], atol_rad=1e-4)
+    seqs = [x.seq for x in waiter.samples]
+    assert seqs == list(range(len(seqs)))
+    assert snap.stats[0].rate_hz > 125 and snap.stats[0].seq_gaps == 0
+
+
+def test_gen3_tared_over_yostsim_url(waiter_for):
+    buf = LatestSampleBuffer([4])
+    waiter = waiter_for(buf)
+    port = PortParams(url="yostsim://wired3", protocol="yost3", channel=4, tared=True)
+    with PortReader(port, buf) as reader:
+        assert waiter.wait_more([4], 40)
+        assert reader.status().checksum_errors == 0
+    assert buf.snapshot().stats[0].rate_hz > 100
+
+
+def test_gen3_lost_batches_show_as_sequence_gaps(waiter_for):
+    class Lossy(Yost3Device):
+        """Drops every 10th streamed batch (a flaky cable)."""
+
+        def due(self, now_ns=None):
+            data = super().due(now_ns)
+            size = y3.HeaderLayout(self.header_bits).size + 16
+            kept = []
+            for i in range(0, len(data), size):
+                self.count = getattr(self, "count", 0) + 1
+                if self.count % 10:
+                    kept.append(data[i : i + size])
+            return b"".join(kept)
+
+    dev = Lossy()
+    buf = LatestSampleBuffer([1])
+    waiter = waiter_for(buf)
+    with PtyServer(dev) as srv:
+        with PortReader(PortParams(url=srv.path, protocol="yost3", channel=1), buf):
+            assert waiter.wait_more([1], 150, timeout_s=10.0)
+    gaps = buf.snapshot().stats[0].seq_gaps
+    assert dev.count // 10 - 2 <= gaps <= dev.count // 10 + 1
+
+
+def test_gen2_device_on_a_yost3_port_fails_setup_and_is_retried():
+    buf = LatestSampleBuffer([1])
+    port = PortParams(url="yostsim://wired", protocol="yost3", channel=1)
+    with PortReader(port, buf, reconnect_max_s=0.1) as reader:
+        assert reader.wait_status(lambda s: s.failures >= 1) is not None
+    assert "Gen-3" in reader.status().error
+
+
+def test_teapot_board_over_pty_with_ids_and_garbage(waiter_for):
+    em = TeapotEmitter(sensors=3, rate_hz=200.0)
+    buf = LatestSampleBuffer([13, 14])
+    waiter = waiter_for(buf)
+    with PtyServer(em) as srv:
+        # Sensor id 0 feeds the port's channel, id 1 is mapped, id 2 maps to nothing.
+        port = PortParams(url=srv.path, protocol="teapot", channel=13, ids_to_channels={1: 14})
+        assert port.channels() == (14, 13)
+        with PortReader(port, buf) as reader:
+            assert waiter.wait_more([13, 14], 20)
+            assert em.wakeups == 1
+            # Garbage, a false '$' and a zero quaternion between packets, straight into the pty.
+            os.write(srv._master, b"\x00$\x02 noise\r\n" + tp.packet((0, 0, 0, 0), 9))
+            assert waiter.wait_more([13, 14], 20)
+            st = reader.status()
+    assert st.unknown_ids > 0  # sensor id 2
+    assert st.garbage_bytes >= 11 and st.invalid == 1
+    snap = buf.snapshot()
+    assert snap.stats[0].invalid == 1  # the zero quaternion was sensor 0's: channel 13
+    for ch, sid in ((13, 0), (14, 1)):
+        s = snap.sample(ch)
+        t_s = (s.t_ns - em.t0_ns) * 1e-9
+        # Received within 0.2 s of being sent: the orientation is the motion's near that time.
+        angles = [
+            quat.angle_between(np.array(s.q_ref_sensor), em.motion(t_s - dt)[sid])
+            for dt in np.linspace(0, 0.2, 41)
+        ]
+        assert min(angles) < 2e-3
+
+
+def test_teapot_counter_gaps_across_the_wrap(waiter_for):
+    class Lossy(TeapotEmitter):
+        """Drops every 25th packet."""
+
+        def due(self, now_ns=None):
+            data = super().due(now_ns)
+            kept = []
+            for i in range(0, len(data), tp.PACKET_SIZE):
+                self.count = getattr(self, "count", 0) + 1
+                if self.count % 25:
+                    kept.append(data[i : i + tp.PACKET_SIZE])
+            return b"".join(kept)
+
+    em = Lossy(sensors=1, rate_hz=1000.0)
+    buf = LatestSampleBuffer([2])
+    waiter = waiter_for(buf)
+    with PtyServer(em) as srv:
+        with PortReader(PortParams(url=srv.path, protocol="teapot", channel=2), buf):
+            assert waiter.wait_more([2], 600, timeout_s=10.0)  # past two counter wraps
+    st = buf.snapshot().stats[0]
+    lost = em.count // 25
+    assert lost - 2 <= st.seq_gaps <= lost + 1
+    assert st.samples + st.seq_gaps <= em.count
+
+
+def test_teapot_board_that_missed_the_first_byte_is_woken_again(waiter_for):
+    class SlowBoot(TeapotEmitter):
+        """Swallows the first character (a board still in its boot loader)."""
+
+        def receive(self, data):
+            self.calls = getattr(self, "calls", 0) + 1
+            if self.calls == 1:
+                return b""
+            return super().receive(data)
+
+    em = SlowBoot()
+    buf = LatestSampleBuffer([3])
+    waiter = waiter_for(buf)
+    with PtyServer(em) as srv:
+        with PortReader(PortParams(url=srv.path, protocol="teapot", channel=3), buf):
+            assert waiter.wait_more([3], 10, timeout_s=5.0)
+    assert em.calls >= 2 and em.wakeups == 1
+
+
+def test_port_params_of_the_new_protocols():
+    p = PortParams(url="x", protocol="teapot", channel=5, ids_to_channels={1: 6, 200: 7})
+    assert p.sensor_ids() == {1: 6, 200: 7, 0: 5}
+    assert PortParams(url="x", protocol="teapot", ids_to_channels={0: 1}).sensor_ids() == {0: 1}
+    assert PortParams(url="x", protocol="yost3", channel=2).sensor_ids() == {0: 2}
+    with pytest.raises(ValueError, match="not ids_to_channels"):
+        PortParams(url="x", protocol="yost3", ids_to_channels={0: 1})
+    with pytest.raises(ValueError, match="not both"):
+        PortParams(url="x", protocol="teapot", channel=1, ids_to_channels={0: 2})
+    with pytest.raises(ValueError, match="also in ids_to_channels"):
+        PortParams(url="x", protocol="teapot", channel=1, ids_to_channels={3: 1})
+    with pytest.raises(ValueError, match="0-255"):
+        PortParams(url="x", protocol="teapot", ids_to_channels={256: 1})
+    with pytest.raises(ValueError, match="unknown protocol"):
+        PortParams(url="x", protocol="yost4", channel=1)  # type: ignore[arg-type]

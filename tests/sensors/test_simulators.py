@@ -186,3 +186,133 @@ def test_pty_server_round_trip_and_unplug():
             assert port.read(4) == struct.pack(">I", sim.SERIAL_WIRED)
         finally:
             port.close()
+
+
+# ---------------------------------------------------------------------------------------------
+# Gen-3 wired sensor and teapot board
+
+from imumocap.sensors.protocols import teapot as tp  # noqa: E402
+from imumocap.sensors.protocols import yost3 as y3  # noqa: E402
+
+IDENTITY_LE = H("00 00 00 00 00 00 00 00 00 00 00 00 00 00 80 3F")
+
+
+def identity(n):
+    def motion(t_s):
+        return np.tile([1.0, 0.0, 0.0, 0.0], (n, 1))
+
+    return motion
+
+
+def test_gen3_answers_the_reference_bytes():
+    dev = sim.Yost3Device(motion=identity(1), clock_ns=FakeClock())
+    assert dev.receive(H("F7 00 00")) == IDENTITY_LE
+    assert dev.receive(b"!header=44\n") == b"0,1\n"
+    assert dev.receive(H("F9 00 00")) == H("00 BF 10 00") + IDENTITY_LE
+    # Bad checksum: ignored; garbage before a command: skipped.
+    assert dev.receive(H("F7 00 01")) == b""
+    assert dev.receive(H("11 22 F7 06 06")) == IDENTITY_LE
+    # An unknown command fails with the header's status (when the header has one).
+    dev.receive(b"!header=45\n")
+    reply = dev.receive(y3.command(0x99, header=True))
+    assert y3.HeaderLayout(45).unpack(reply).status == 1
+
+
+def test_gen3_settings_protocol():
+    dev = sim.Yost3Device(motion=still(1), clock_ns=FakeClock())
+    reply = dev.receive(b"?serial_number;version_firmware;no_such_key\n")
+    assert (
+        reply
+        == (
+            f"serial_number={sim.SERIAL_WIRED3};version_firmware={sim.FIRMWARE3};<KEY_ERROR>\n"
+        ).encode()
+    )
+    assert dev.receive(b"!header=46;stream_slots=0,255;stream_hz=250\n") == b"0,3\n"
+    assert (dev.header_bits, dev.slots, dev.interval_us) == (46, (0,), 4000)
+    assert dev.receive(b"?header;stream_slots;stream_hz\n") == (
+        b"header=46;stream_slots=0,255;stream_hz=250\n"
+    )
+    # Refused values and unknown or read-only keys: err 1 and the count of those applied.
+    assert dev.receive(b"!stream_hz=0;header=99;serial_number=1;bogus=2;stream_hz=100\n") == (
+        b"1,1\n"
+    )
+    assert dev.interval_us == 10_000
+    # A line split over two writes is answered once it is complete.
+    assert dev.receive(b"?head") == b""
+    assert dev.receive(b"er\r\n") == b"header=46\n"
+
+
+def test_gen3_streams_batches_with_echo_84_on_schedule():
+    clock = FakeClock()
+    dev = sim.Yost3Device(motion=still(1), clock_ns=clock)
+    dev.receive(y3.write_settings({"header": 0x2E, "stream_slots": (6, 255), "stream_hz": 100}))
+    start = dev.receive(y3.command(85, header=True))
+    assert y3.HeaderLayout(0x2E).unpack(start) == y3.ResponseHeader(
+        timestamp_us=(clock.t_ns // 1000) & 0xFFFFFFFF, echo=85, checksum=0, length=0
+    )
+    parser = y3.StreamParser(0x2E, (6,))
+    recs = parser.feed(dev.due())
+    assert len(recs) == 1
+    quat.assert_quat_close(
+        np.array(recs[0].q_ref_sensor), quat.from_axis_angle([0, 0, 1], np.pi / 2), atol_rad=1e-6
+    )
+    clock.t_ns += 50_000_000
+    assert len(parser.feed(dev.due())) == 5
+    assert parser.garbage_bytes == 0 and dev.sent == [6]
+    dev.receive(y3.command(86))
+    assert dev.next_deadline_ns() is None and dev.due(clock.t_ns + 10**9) == b""
+    # Tare: the tared slot reads identity afterwards.
+    dev.receive(y3.command(96))
+    assert dev.receive(y3.command(0)) == IDENTITY_LE
+    dev.power_cycle()
+    assert dev.header_bits == 0 and not dev.streaming
+
+
+def test_teapot_emitter_waits_for_a_character():
+    clock = FakeClock()
+    em = sim.TeapotEmitter(sensors=2, rate_hz=100.0, motion=still(2), clock_ns=clock)
+    clock.t_ns += 50_000_000
+    assert em.next_deadline_ns() is None and em.due() == b""
+    em.receive(b"x")
+    assert em.started and em.wakeups == 1
+    clock.t_ns += 20_000_000  # three ticks: now, +10 ms, +20 ms
+    recs = tp.TeapotParser().feed(em.due())
+    assert [(r.sensor_id, r.counter) for r in recs] == [
+        (0, 0), (1, 0), (0, 1), (1, 1), (0, 2), (1, 2),
+    ]  # fmt: skip
+    quat.assert_quat_close(
+        np.array(recs[0].q_ref_sensor), quat.from_axis_angle([0, 0, 1], np.pi / 2), atol_rad=1e-3
+    )
+    em.receive(b"y")  # later characters change nothing
+    assert em.wakeups == 1
+    em.power_cycle()
+    assert not em.started
+
+
+def test_teapot_counter_wraps_at_256():
+    clock = FakeClock()
+    em = sim.TeapotEmitter(rate_hz=1000.0, motion=still(1), clock_ns=clock)
+    em.receive(b"\n")
+    clock.t_ns += 299_000_000
+    recs = tp.TeapotParser().feed(em.due())
+    assert [r.counter for r in recs] == [i % 256 for i in range(300)]
+
+
+def test_url_schemes_for_gen3_and_teapot():
+    sim.register_motion("test-still", still)
+    port = serial.serial_for_url("yostsim://wired3?motion=test-still", timeout=0.5)
+    try:
+        port.write(b"?version_firmware\n")
+        assert port.readline() == f"version_firmware={sim.FIRMWARE3}\n".encode()
+        port.write(y3.command(6))
+        assert port.read(16) == y3.quat_to_wire(quat.from_axis_angle([0, 0, 1], np.pi / 2))
+    finally:
+        port.close()
+    port = serial.serial_for_url("yostsim://teapot?sensors=2&rate=200", timeout=0.5)
+    try:
+        assert port.read(14) == b""  # silent until woken
+        port.write(b"s")
+        recs = tp.TeapotParser().feed(port.read(4 * 14))
+        assert [r.sensor_id for r in recs] == [0, 1, 0, 1]
+    finally:
+        port.close()
