@@ -32,9 +32,9 @@ from imumocap.bones import BONES, N_BONES
 from imumocap.calibration.calibrate import Calibration, calibrate
 from imumocap.calibration.params import CalibrationParams
 from imumocap.config import Config
-from imumocap.errors import ImuMocapError, RecordingError
+from imumocap.errors import ImuMocapError
 from imumocap.geometry import quat
-from imumocap.io.recording import Recording, is_recording, read_recording
+from imumocap.io.recording import Recording, open_stream
 from imumocap.skeleton.model import Skeleton
 from imumocap.skeleton.params import SolverParams
 from imumocap.skeleton.pose import PoseSequence
@@ -59,18 +59,7 @@ class PipelineError(ImuMocapError):
 
 def load_stream(path: str | os.PathLike[str]) -> Recording:
     """Read a native recording or a CSV stream; the format is recognised by its content."""
-    p = Path(path)
-    if not p.exists():
-        raise RecordingError(f"{p}: no such file")
-    if p.is_dir():
-        raise RecordingError(f"{p}: is a directory, not a recording")
-    if is_recording(p):
-        return read_recording(p)
-    try:
-        from imumocap.io.csvstream import read_csv_stream
-    except ImportError as e:  # pragma: no cover - the module ships with the package
-        raise RecordingError(f"{p}: not a native recording and no CSV reader available") from e
-    return read_csv_stream(p)
+    return open_stream(path)
 
 
 def bone_channels(rec: Recording, config: Config) -> dict[str, int]:
