@@ -37,8 +37,8 @@ FAILED = HERE / "_failed"
 #   machine. Stand-ins: a camera shift of 1/16 px (the subpixel grid of llvmpipe's rasteriser;
 #   a change of rasterisation rules moves edges by about that), 1/8 and 1/4 px (generous), and
 #   +-2 levels of seeded noise on every channel (shading-precision drift).
-# * What we must catch: any one bone turned by 10 degrees (test_every_bone_turned_10_degrees_
-#   fails_the_goldens).
+# * What we must catch: any one bone turned by 10 degrees (test_scene.py, test_every_bone_
+#   turned_10_degrees_fails_the_goldens; weakest: the left forearm in the stride).
 #
 # A pixel is "changed" when some channel differs by more than PIXEL_LEVEL = 32 (of 255): the
 # +-2 noise changes no pixel at level 8 already, and the bone turns keep more of their signal

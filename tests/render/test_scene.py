@@ -15,6 +15,7 @@ from render_helpers import (
     bone_turned_in_view,
     compare_images,
     load_golden,
+    pose_from_quaternions,
     pose_from_rotations,
     write_failure,
 )
@@ -252,6 +253,36 @@ def test_rendering_is_deterministic(gl_target, skeleton, poses):
     assert np.array_equal(a, b)
 
 
+@pytest.mark.gl
+@pytest.mark.parametrize(
+    ("name", "bone", "rotvec_deg"),
+    [
+        ("attention", "forearm_l", (20.0, 0.0, 0.0)),
+        ("stride", "forearm_l", (20.0, 0.0, 0.0)),
+        ("tpose", "thigh_l", (0.0, 0.0, 20.0)),
+        ("tpose", "thigh_r", (0.0, 0.0, 20.0)),
+    ],
+)
+def test_goldens_catch_a_swung_forearm_and_a_thigh_turned_about_the_vertical(
+    gl_target, skeleton, poses, name, bone, rotvec_deg
+):
+    # Wrong bones that 160x120 goldens with a 0.5 % limit used to let pass: the left forearm
+    # swung 20 degrees forward (it hides behind the body from the right), a thigh of the T-pose
+    # turned 20 degrees about the vertical (world-frame turns applied on top of the pose).
+    if os.environ.get("IMUMOCAP_UPDATE_GOLDEN") == "1":
+        pytest.skip("goldens are being rewritten")
+    q = np.array(poses[name].q_world_bone)
+    i = BONE_INDEX[bone]
+    q[i] = quat.multiply(quat.from_rotvec(np.radians(rotvec_deg)), q[i])
+    wrong = pose_from_quaternions(skeleton, q)
+    paint = _Painter(gl_target, skeleton)
+    results = {cam: compare_images(paint(wrong, camera), load_golden(f"avatar_{name}_{cam}"))
+               for cam, camera in GOLDEN_CAMERAS.items()}  # fmt: skip
+    assert not all(r.matches for r in results.values()), {
+        c: r.describe() for c, r in results.items()
+    }
+
+
 def _projected_box(camera: Camera, points: np.ndarray, size, pad: int) -> tuple[int, int, int, int]:
     px = camera.project(points, *size)
     c0, r0 = np.floor(px[:, :2].min(axis=0)).astype(int) - pad
@@ -311,11 +342,13 @@ def test_turning_one_bone_changes_only_its_limb_and_their_shadow(
     changed = np.any(img_a != img_b, axis=-1)
 
     # Allowed region: for each of the limb's parts (the bone and its children with their tip
-    # joints) in both poses, the picture of its shadow volume: the convex hull of the part's
-    # corners and of their shadows on the floor along the light, grown by 2 px. The shadow
+    # joints) in both poses, the picture of the part (the hull of its corners) and of its
+    # shadow on the floor (the hull of the corners' shadows along the light), grown by 2 px.
+    # Shadows fall on the floor only (RenderParams.self_shadow is off by default). The shadow
     # map's bilinear compare softens the shadow's edge by a texel, so the floor points are
     # spread by two texels (2 x 6 m / 512 = 2.3 cm) each way.
     params = RenderParams()
+    assert not params.self_shadow
     spread = 2.0 * params.shadow_extent_m / params.shadow_map_px
     around = np.array([[sx, sy, 0.0] for sx in (-1, 1) for sy in (-1, 1)]) * spread
     dims = BodyDims.of(skeleton)
@@ -327,10 +360,11 @@ def test_turning_one_bone_changes_only_its_limb_and_their_shadow(
         for corners in body_corners_world(rows).reshape(len(rows), -1, 3):
             ground = corners - corners[:, 2:3] / LIGHT_DIR_WORLD[2] * LIGHT_DIR_WORLD
             ground = (ground[:, None, :] + around[None]).reshape(-1, 3)
-            allowed |= _hull_mask(cam, np.vstack([corners, ground]), size, pad=2)
+            allowed |= _hull_mask(cam, corners, size, pad=2)
+            allowed |= _hull_mask(cam, ground, size, pad=2)
     outside = changed & ~allowed
     # The check means something only if the allowed region is a small part of the image.
-    assert allowed.mean() < 0.25
+    assert allowed.mean() < 0.15
     if outside.any():
         marked = img_b.copy()
         marked[outside] = (255, 0, 255)
