@@ -84,7 +84,7 @@ sensors:
   # paired sensors with: imumocap devices --probe; try without hardware: imumocap sim yost-dongle).
   # ports:
   #   - url: /dev/ttyACM0     # device path or pyserial URL (socket://, yostsim://dongle, ...)
-  #     protocol: yost2       # yost2 | line
+  #     protocol: yost2       # yost2 | yost3 | line | teapot (docs/protocols.md)
   #     ids_to_channels: {0: 13, 1: 14, 2: 15, 3: 16, 4: 17, 5: 18, 6: 19, 7: 20, 8: 21, 9: 22}
   #     rate_hz: 200          # streaming rate asked of each sensor
   #     tared: false          # stream the untared quaternion (0x06); true: tared (0x00)
