@@ -412,3 +412,45 @@ def test_port_params_of_the_new_protocols():
         PortParams(url="x", protocol="teapot", ids_to_channels={256: 1})
     with pytest.raises(ValueError, match="unknown protocol"):
         PortParams(url="x", protocol="yost4", channel=1)  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize("kind", ["yost3", "teapot"])
+def test_gen3_and_teapot_recover_after_unplug(waiter_for, kind):
+    dev = Yost3Device() if kind == "yost3" else TeapotEmitter(rate_hz=200.0)
+    buf = LatestSampleBuffer([7])
+    waiter = waiter_for(buf)
+    with PtyServer(dev) as srv:
+        port = PortParams(url=srv.path, protocol=kind, channel=7)
+        with PortReader(port, buf, reconnect_max_s=0.2) as reader:
+            assert waiter.wait_more([7], 20)
+            srv.unplug()
+            st = reader.wait_status(lambda s: s.state == "error")
+            assert st is not None and st.error
+            srv.replug()  # the device is powered on afresh: it must be set up (or woken) again
+            assert reader.streaming.wait(5.0), reader.status()
+            assert waiter.wait_more([7], 20), reader.status()
+            st = reader.status()
+    assert st.reconnects == 1
+    assert buf.snapshot().stats[0].reconnects == 1
+
+
+def test_config_accepts_the_new_protocols_and_names_them_on_a_typo(tmp_path):
+    from imumocap import config
+    from imumocap.errors import ConfigError
+
+    f = tmp_path / "c.yaml"
+    f.write_text(
+        "schema_version: 1\nsensors:\n  source: ports\n  ports:\n"
+        "    - url: yostsim://wired3\n      protocol: yost3\n      channel: 13\n"
+        "    - url: /dev/ttyUSB0\n      protocol: teapot\n      channel: 14\n"
+        "      ids_to_channels: {1: 15}\n"
+    )
+    a, b = config.load(f).sensors.ports
+    assert (a.protocol, a.channels()) == ("yost3", (13,))
+    assert (b.protocol, sorted(b.channels())) == ("teapot", [14, 15])
+    f.write_text(
+        "schema_version: 1\nsensors:\n  ports:\n    - url: a\n      protocol: yost4\n"
+        "      channel: 1\n"
+    )
+    with pytest.raises(ConfigError, match="teapot"):
+        config.load(f)

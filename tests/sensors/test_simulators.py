@@ -7,6 +7,8 @@ import struct
 import numpy as np
 import pytest
 import serial
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from imumocap.geometry import quat
 from imumocap.sensors import simulators as sim
@@ -316,3 +318,14 @@ def test_url_schemes_for_gen3_and_teapot():
         assert [r.sensor_id for r in recs] == [0, 1, 0, 1]
     finally:
         port.close()
+
+
+@settings(max_examples=200, deadline=None, derandomize=True)
+@given(st.lists(st.binary(max_size=48), max_size=6))
+def test_gen3_simulator_survives_any_host_bytes(chunks):
+    dev = sim.Yost3Device(motion=still(1), clock_ns=FakeClock())
+    for c in chunks:
+        dev.receive(c)
+    # Whatever came before, a query is answered once a pending command or line is flushed (a
+    # half-received binary command takes at most the next two bytes with it).
+    assert dev.receive(b"\n\n\n?header\n").endswith(f"header={dev.header_bits}\n".encode())
