@@ -31,7 +31,11 @@ def register(sub: argparse._SubParsersAction) -> None:
         "default 100)",
     )
     p.add_argument(
-        "--sensors", type=int, default=10, help="sensors (dongle: 1-15; line ids; teapot ids)"
+        "--sensors",
+        type=int,
+        default=None,
+        help="sensors (dongle: 1-15, default 10; line ids, default 10; teapot ids in byte 10, "
+        "default 1 like the stock sketch)",
     )
     p.add_argument(
         "--motion", default="synthetic", help="registered motion source (default: synthetic)"
@@ -41,7 +45,12 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _device(args: argparse.Namespace) -> simulators.Device:
-    n = 1 if args.kind in ("yost-wired", "yost3-wired") else args.sensors
+    if args.kind in ("yost-wired", "yost3-wired"):
+        n = 1
+    elif args.sensors is None:
+        n = 1 if args.kind == "teapot" else 10
+    else:
+        n = args.sensors
     try:
         motion = simulators.get_motion(args.motion, n)
         if args.kind == "line":
