@@ -17,6 +17,7 @@ import pytest
 from imumocap import cli
 from imumocap import config as config_mod
 from imumocap.commands import record as record_cmd
+from imumocap.errors import ConfigError
 from imumocap.io.csvstream import read_csv_stream
 from imumocap.io.recording import Recorder, read_recording
 from imumocap.sensors.buffer import LatestSampleBuffer
@@ -204,6 +205,21 @@ def test_port_from_url_maps_ids_to_bone_channels() -> None:
     assert w.ids_to_channels == {} and w.channel == 13
     d = record_cmd.port_from_url("/dev/ttyACM0", "yost2", ch)
     assert d.ids_to_channels == {i: 13 + i for i in range(10)}
+    # A simulator URL names its own protocol; a contradicting --protocol is a mistake.
+    assert record_cmd.port_from_url("yostsim://wired3", None, ch).protocol == "yost3"
+    assert record_cmd.port_from_url("yostsim://teapot", None, ch).protocol == "teapot"
+    assert record_cmd.port_from_url("yostsim://line", None, ch).protocol == "line"
+    assert record_cmd.port_from_url("/dev/ttyACM0", None, ch).protocol == "yost2"
+    with pytest.raises(ConfigError, match="speaks yost3"):
+        record_cmd.port_from_url("yostsim://wired3", "yost2", ch)
+
+
+@pytest.mark.parametrize("url", ["yostsim://wired3", "yostsim://teapot", "yostsim://line"])
+def test_records_gen3_teapot_and_line_simulators(tmp_path: Path, url: str) -> None:
+    out = tmp_path / "r.imurec"
+    assert cli.main(["record", str(out), "--url", url, "--duration", "1", "--quiet"]) == 0
+    rec = read_recording(out)
+    assert rec.complete and len(rec.samples_for(13)) > 20
 
 
 @pytest.mark.skipif(os.name != "posix", reason="POSIX signals")

@@ -50,9 +50,9 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg,
     p.add_argument("--url", metavar="URL", help="record this one port instead of the config's")
     p.add_argument(
         "--protocol",
-        choices=("yost2", "line"),
-        default="yost2",
-        help="wire protocol of --url (default yost2)",
+        choices=("yost2", "yost3", "line", "teapot"),
+        default=None,
+        help="wire protocol of --url (default yost2; a yostsim:// URL names its own)",
     )
     p.add_argument(
         "--sensors",
@@ -86,7 +86,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg,
 
 def port_from_url(
     url: str,
-    protocol: str,
+    protocol: str | None,
     channels: Mapping[str, int],
     sensors: int | None = None,
     wired: bool = False,
@@ -95,18 +95,27 @@ def port_from_url(
     from imumocap.sensors.params import PortParams
 
     parts = urllib.parse.urlsplit(url)
+    kind = ""
     if parts.scheme == "yostsim":
         kind = (parts.netloc or parts.path.strip("/")) or "dongle"
         wired = wired or kind == "wired"
+        implied = {"line": "line", "wired3": "yost3", "teapot": "teapot"}.get(kind, "yost2")
+        if protocol is not None and protocol != implied:
+            raise ConfigError(f"--url {url} speaks {implied}, not --protocol {protocol}")
+        protocol = implied
         if sensors is None:
             opts = urllib.parse.parse_qs(parts.query)
             try:
                 sensors = int(opts["sensors"][-1]) if "sensors" in opts else None
             except ValueError:
                 raise ConfigError(f"--url {url}: sensors= must be a whole number") from None
-            if sensors is None and kind in ("line", "wired"):
+            if sensors is None and kind in ("line", "wired", "wired3", "teapot"):
                 sensors = 1
+    protocol = protocol or "yost2"
     order = [channels[b] for b in BONES if b in channels]
+    if protocol == "yost3":
+        # A Gen-3 sensor is wired: one sensor, one channel.
+        return PortParams(url=url, protocol="yost3", channel=order[0])
     if wired:
         if protocol != "yost2":
             raise ConfigError("--wired is for a 3-Space sensor (--protocol yost2)")
@@ -144,7 +153,7 @@ def make_source(args: argparse.Namespace, cfg: config_mod.Config) -> Any:
 def _rate_hints(source: Any) -> dict[int, float] | None:
     rates: dict[int, float] = {}
     for port in getattr(getattr(source, "params", None), "ports", ()):
-        if port.protocol == "yost2":
+        if port.protocol in ("yost2", "yost3"):
             for ch in port.channels():
                 rates[ch] = float(port.rate_hz)
     return rates or None
