@@ -24,7 +24,7 @@ from imumocap.eval.simulate import ErrorModel, Simulation, sample_motion, simula
 from imumocap.geometry import quat
 from imumocap.io.recording import Recording, read_recording
 from imumocap.sensors.buffer import LatestSampleBuffer
-from imumocap.sensors.replay import ReplaySource
+from imumocap.sources.replay import ReplaySource
 
 W, H = 256, 144
 STEP_S = 0.1  # 10 frames per simulated second keeps the whole session quick on llvmpipe

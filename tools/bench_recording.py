@@ -18,7 +18,7 @@ import numpy as np
 
 from imumocap.io.csvstream import read_csv_stream, write_csv_stream
 from imumocap.io.recording import Recorder, Recording, read_recording, write_recording
-from imumocap.sensors.replay import ReplaySource
+from imumocap.sources.replay import ReplaySource
 from imumocap.sensors.sample import Sample
 
 

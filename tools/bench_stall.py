@@ -38,7 +38,7 @@ from imumocap.eval import pipeline
 from imumocap.eval.simulate import ErrorModel, simulate
 from imumocap.render.context import create_offscreen
 from imumocap.sensors.buffer import LatestSampleBuffer
-from imumocap.sensors.replay import ReplaySource
+from imumocap.sources.replay import ReplaySource
 
 
 def calibrated(cfg: Any, rec: Any) -> Any:

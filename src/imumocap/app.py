@@ -692,7 +692,7 @@ class App:
 
 def demo_source(config: Config, clock: Clock) -> Any:
     """The built-in demo performer (``sensors.source: demo``), pumped on ``clock``."""
-    from imumocap.sensors.demo import DemoSource
+    from imumocap.sources.demo import DemoSource
 
     return DemoSource(config, clock=clock.now_s)
 

@@ -62,7 +62,7 @@ class FakeClock:
         The reading before the first tick.
 
     The instance is callable (returns seconds), so it can be handed to anything that takes a
-    ``clock() -> float`` function, such as :class:`~imumocap.sensors.replay.ReplaySource`.
+    ``clock() -> float`` function, such as :class:`~imumocap.sources.replay.ReplaySource`.
     """
 
     def __init__(self, step_s: float = 1.0 / 30.0, start_s: float = 0.0) -> None:

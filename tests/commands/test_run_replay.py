@@ -315,8 +315,8 @@ def test_open_source_names(cfg, rec_path):
     from imumocap.clock import MonotonicClock
     from imumocap.commands.run import open_source
     from imumocap.errors import ConfigError
-    from imumocap.sensors.demo import DemoSource
-    from imumocap.sensors.replay import ReplaySource
+    from imumocap.sources.demo import DemoSource
+    from imumocap.sources.replay import ReplaySource
 
     demo, extra = open_source("demo", cfg, MonotonicClock())
     assert isinstance(demo, DemoSource) and extra == {}

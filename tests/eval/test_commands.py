@@ -135,7 +135,7 @@ def test_session_recorded_live_from_the_demo_performer_exports(tmp_path, capsys)
     from imumocap.config import Config
     from imumocap.geometry import quat
     from imumocap.io.recording import Recorder
-    from imumocap.sensors.demo import DemoSource
+    from imumocap.sources.demo import DemoSource
 
     cfg = Config()
     demo = DemoSource(cfg, clock=lambda: 0.0, seed=3)

@@ -142,7 +142,7 @@ def make_source(args: argparse.Namespace, cfg: config_mod.Config) -> Any:
         raise ConfigError("--sensors and --wired go with --url")
     if cfg.sensors.source == "demo":
         # The built-in demo performer on the real clock: calibration poses, walk, crouch, point.
-        from imumocap.sensors.demo import DemoSource
+        from imumocap.sources.demo import DemoSource
 
         return DemoSource(cfg)
     from imumocap.sensors.slimevr import hardware_source

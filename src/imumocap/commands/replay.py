@@ -122,7 +122,7 @@ def plan_replay(
     from imumocap.calibration.wizard import ScheduledRun, schedule_from_events
     from imumocap.eval import pipeline
     from imumocap.sensors.buffer import LatestSampleBuffer
-    from imumocap.sensors.replay import ReplaySource
+    from imumocap.sources.replay import ReplaySource
 
     if len(rec) == 0:
         raise ImuMocapError("the recording holds no samples")

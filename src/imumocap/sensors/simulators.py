@@ -96,7 +96,7 @@ def _checked_motion(motion: Motion, t_s: float, n: int) -> NDArray[np.float64]:
 
 _MOTIONS: dict[str, Callable[[int], Motion]] = {}
 #: Modules imported on first use of a motion name, so that they can register it themselves.
-_MOTION_MODULES = {"demo": "imumocap.sensors.demo"}
+_MOTION_MODULES = {"demo": "imumocap.sources.demo"}
 
 
 def register_motion(name: str, factory: Callable[[int], Motion]) -> None:

@@ -13,7 +13,7 @@ from imumocap.calibration.calibrate import calibrate
 from imumocap.config import Config
 from imumocap.geometry import quat
 from imumocap.sensors.buffer import QueueTap
-from imumocap.sensors.demo import DemoMotion, DemoSource
+from imumocap.sources.demo import DemoMotion, DemoSource
 from imumocap.sensors.source import SampleSource
 
 
