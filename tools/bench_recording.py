@@ -18,8 +18,8 @@ import numpy as np
 
 from imumocap.io.csvstream import read_csv_stream, write_csv_stream
 from imumocap.io.recording import Recorder, Recording, read_recording, write_recording
-from imumocap.sources.replay import ReplaySource
 from imumocap.sensors.sample import Sample
+from imumocap.sources.replay import ReplaySource
 
 
 def synthetic(n: int, imu: bool, seed: int = 5) -> Recording:

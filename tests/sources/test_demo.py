@@ -13,8 +13,8 @@ from imumocap.calibration.calibrate import calibrate
 from imumocap.config import Config
 from imumocap.geometry import quat
 from imumocap.sensors.buffer import QueueTap
-from imumocap.sources.demo import DemoMotion, DemoSource
 from imumocap.sensors.source import SampleSource
+from imumocap.sources.demo import DemoMotion, DemoSource
 
 
 class FakeClock:

@@ -10,8 +10,8 @@ import pytest
 
 from imumocap.io.recording import Recorder, Recording, read_recording
 from imumocap.sensors.buffer import LatestSampleBuffer
-from imumocap.sources.replay import ReplaySource
 from imumocap.sensors.sample import Sample
+from imumocap.sources.replay import ReplaySource
 
 ORIGIN_S = 5.0  # the recording's first sample is at t_s = 5 (any origin must work)
 CLOCK0_S = 1000.0
