@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from imumocap import config as config_mod
-from imumocap.errors import ImuMocapError
+from imumocap.errors import ImuMocapError, RecordingError
 from imumocap.eval import pipeline
 
 
@@ -143,7 +143,7 @@ def run(args: argparse.Namespace) -> int:
     times = tuple(pipeline.parse_times(args.calibration_times)) if args.calibration_times else None
     for r in args.recordings:
         if not Path(r).is_file():
-            raise ImuMocapError(f"{r}: no such recording")
+            raise RecordingError(f"{r}: no such recording")
     bvhs = _outputs(args.recordings, args.bvh, ".bvh")
     csvs = _outputs(args.recordings, args.csv, ".csv")
     single = len(args.recordings) == 1

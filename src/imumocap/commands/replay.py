@@ -295,7 +295,10 @@ def run(args: argparse.Namespace) -> int:
             video.close()
         target.release()
     if not args.quiet:
-        parts = [f"replayed {plan.duration_s:.1f} s in {n} frames"]
+        # Stepped replays advance the clock by 1/fps a frame: say how much of the recording that
+        # covered (a --max-frames run stops early); a real-time replay plays it all.
+        played_s = min(plan.duration_s, n / args.fps) if stepped else plan.duration_s
+        parts = [f"replayed {played_s:.1f} s of {plan.duration_s:.1f} s in {n} frames"]
         parts.append(f"calibration from {plan.calibration_from}")
         if not calibrated:
             parts.append("never calibrated")

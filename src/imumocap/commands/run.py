@@ -50,10 +50,14 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg,
     p.add_argument(
         "--screenshot",
         metavar="PNG",
-        help=f"render --frames frames (default {SCREENSHOT_FRAMES}), save the last one and exit",
+        help="render --frames N frames, save the last one to PNG and exit",
     )
     p.add_argument(
-        "--frames", type=int, default=SCREENSHOT_FRAMES, metavar="N", help=argparse.SUPPRESS
+        "--frames",
+        type=int,
+        default=SCREENSHOT_FRAMES,
+        metavar="N",
+        help=f"with --screenshot: frames to render first (default {SCREENSHOT_FRAMES})",
     )
     p.add_argument("--record", metavar="OUT", help="record the whole session to OUT (.imurec)")
     add_vmc_argument(p)
