@@ -301,7 +301,8 @@ def test_whole_session_on_the_demo_performer(target, tmp_path):
     walk = np.array([r[2] for r in rows if r[0] == "walk"])
     crouch = np.array([r[2] for r in rows if r[0] == "crouch"])
     stand_z = float(np.median([r[2][2] for r in rows if r[0] == "point"]))
-    assert np.linalg.norm(walk[-1, :2] - walk[0, :2]) > 2.0  # it walked
+    # it walked (toward the screen; the pass then turns round and walks back)
+    assert np.linalg.norm(walk[:, :2] - walk[0, :2], axis=1).max() > 2.0
     assert stand_z - crouch[:, 2].min() > 0.15  # the solver lowered the body in the crouch
     got = read_recording(app.recordings[-1])
     assert got.complete and len(got.channels()) == 10

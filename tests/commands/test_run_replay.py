@@ -422,3 +422,30 @@ def test_open_source_slimevr_binds_and_stops(cfg):
         s.bind((host, port))
     finally:
         s.close()
+
+
+@pytest.mark.gl
+def test_run_headless_writes_the_demo_session_as_frames(tmp_path, capsys):
+    """`imumocap run --headless` is the main job on a machine without a display: the demo
+    performer through the same frame loop, calibrated by the wizard, written as PNG frames."""
+    from PIL import Image
+
+    out = tmp_path / "frames"
+    shot = tmp_path / "last.png"
+    argv = ["run", "--headless", "--out", str(out), "--seconds", "15", "--every", "90",
+            "--width", "320", "--height", "180", "--screenshot", str(shot)]  # fmt: skip
+    assert cli.main(argv) == 0
+    line = capsys.readouterr().out.strip().splitlines()[-1]
+    assert line.startswith("ran 450 frames (15.0 s), tracking at the end; 5 PNG frames")
+    frames = sorted(out.glob("frame_*.png"))
+    assert [f.name for f in frames][:2] == ["frame_000000.png", "frame_000090.png"]
+    first = np.asarray(Image.open(frames[0]))
+    last = np.asarray(Image.open(shot))
+    assert first.shape == last.shape == (180, 320, 3)
+    assert np.abs(first.astype(int) - last).mean() > 1.0  # the wizard panel went, the avatar moved
+
+
+def test_run_headless_needs_somewhere_to_write(capsys):
+    assert cli.main(["run", "--headless"]) == 1
+    err = capsys.readouterr().err
+    assert "--headless needs --out DIR" in err and err.count("\n") == 1

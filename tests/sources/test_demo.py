@@ -167,7 +167,7 @@ def test_perform_calibration_repeats_the_poses_on_the_wizard_schedule(demo, head
     for pose, t in demo.calibration_times().items():
         demo.pump(100.0 + t)
         first[pose] = _readings(demo)
-    t_req = demo.loop_start_s + 7.3  # walking
+    t_req = demo.loop_start_s + 3.3  # walking
     for position in np.arange(demo.loop_start_s, t_req, 0.01):
         demo.pump(100.0 + position)
     assert demo.activity_at(t_req) == "walk"
@@ -221,3 +221,24 @@ def test_set_paused_freezes_the_performer_and_goes_on_where_it_froze(demo):
     assert demo.status()[0].position_s == pytest.approx(2.5)
     after = tap.drain()
     assert min(s.t_ns for s in after) > max(s.t_ns for s in held)
+
+
+def test_the_performer_stays_in_the_room_however_long_it_runs(demo):
+    """The loop walks toward the screen, turns round and walks back: four passes through the foot-anchored solver
+    keep the avatar inside the room (its front wall, the screen, is 6 m ahead, the back wall 4 m
+    behind) and bring it back near where it started."""
+    from imumocap.skeleton.model import BodyParams, Skeleton
+    from imumocap.skeleton.params import SolverParams
+    from imumocap.skeleton.solver import solve_batch
+
+    perf = demo.performance
+    q = np.concatenate([perf.q_world_bone] * 4)
+    t = np.arange(q.shape[0]) / 100.0
+    seq = solve_batch(Skeleton.from_body(BodyParams()), SolverParams(), t, q)
+    y = seq.p_world_joint[:, 0, 1]
+    one_pass = perf.q_world_bone.shape[0]
+    assert y.max() > 2.0  # it does walk toward the screen
+    assert -3.5 < y.min() and y.max() < 5.0
+    # After each pass it is back within 5 cm of where the pass began.
+    ends = seq.p_world_joint[one_pass - 1 :: one_pass, 0, :2]
+    assert np.linalg.norm(ends - seq.p_world_joint[0, 0, :2], axis=1).max() < 0.05

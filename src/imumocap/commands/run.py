@@ -40,6 +40,26 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg,
         "(default: sensors.source)",
     )
     p.add_argument("--fullscreen", action="store_true", help="full screen on the main monitor")
+    p.add_argument(
+        "--headless",
+        action="store_true",
+        help="no window: render off-screen (EGL) and write PNG frames to --out",
+    )
+    p.add_argument("--out", metavar="DIR", help="with --headless: folder for the PNG frames")
+    p.add_argument(
+        "--seconds",
+        type=float,
+        default=30.0,
+        metavar="S",
+        help="with --headless: seconds of the session to run (default 30)",
+    )
+    p.add_argument(
+        "--every",
+        type=int,
+        default=30,
+        metavar="N",
+        help="with --headless: write every N-th frame (default 30, one a second at 30 fps)",
+    )
     p.add_argument("--width", type=int, metavar="W", help="window width (default render.width)")
     p.add_argument("--height", type=int, metavar="H", help="window height (default render.height)")
     p.add_argument(
@@ -165,7 +185,12 @@ def open_source(spec: str, cfg: config_mod.Config, clock: Any) -> tuple[Any, dic
     }
 
 
+HEADLESS_FPS = 30.0
+
+
 def run(args: argparse.Namespace) -> int:
+    if args.headless:
+        return run_headless(args)
     from imumocap.app import App
     from imumocap.clock import MonotonicClock
 
@@ -219,4 +244,73 @@ def run(args: argparse.Namespace) -> int:
         if source is not None:
             source.stop()
         target.release()
+    return 0
+
+
+def run_headless(args: argparse.Namespace) -> int:
+    """The app on an off-screen target: the same frame loop, the wizard, then tracking, written
+    as PNG frames. Simulated and recorded sources run on a fake clock at 30 frames a second (as
+    fast as the machine renders); hardware sources on the real clock."""
+    from imumocap.app import App
+    from imumocap.clock import FakeClock, MonotonicClock
+    from imumocap.render.context import create_offscreen
+
+    cfg = config_mod.load(args.config)
+    if not args.out and not args.screenshot:
+        raise ImuMocapError("--headless needs --out DIR (PNG frames) or --screenshot PNG")
+    if args.seconds <= 0 or args.every < 1:
+        raise ImuMocapError("--seconds must be positive and --every 1 or more")
+    out = Path(args.out) if args.out else None
+    if out is not None:
+        if out.exists() and not out.is_dir():
+            raise ImuMocapError(f"--out {out}: exists and is not a folder")
+        out.mkdir(parents=True, exist_ok=True)
+    if args.vmc:
+        parse_host_port(args.vmc)
+    width = args.width or cfg.render.width
+    height = args.height or cfg.render.height
+    spec = args.source or cfg.sensors.source
+    live = spec in ("ports", "slimevr")
+    clock: Any = MonotonicClock() if live else FakeClock(1.0 / HEADLESS_FPS)
+    target = create_offscreen(width, height, cfg.render.samples, cfg.render.software_samples)
+    source = None
+    vmc = None
+    written = 0
+    frames = 0
+    try:
+        source, extra = open_source(spec, cfg, clock)
+        app_cfg = extra.pop("config", cfg)
+        app = App(app_cfg, source, target, clock, record_dir=Path(args.record_dir),
+                  camera=args.camera, **extra)  # fmt: skip
+        with app:
+            vmc = attach_vmc(app, args.vmc)
+            if args.record:
+                app.start_recording(args.record)
+            t0 = clock.now_s()
+            n_frames = None if live else round(args.seconds * HEADLESS_FPS)
+            while app.running and (
+                frames < n_frames if n_frames is not None else clock.now_s() - t0 < args.seconds
+            ):
+                app.frame()
+                if out is not None and frames % args.every == 0:
+                    target.save_png(out / f"frame_{frames:06d}.png")
+                    written += 1
+                frames += 1
+            if args.screenshot:
+                target.save_png(args.screenshot)
+            app.stop_recording()
+            phase = app.wizard_state.phase if app.wizard_state is not None else None
+            for msg in app.messages:
+                print(msg, file=sys.stderr)
+    finally:
+        if vmc is not None:
+            vmc.close()
+        if source is not None:
+            source.stop()
+        target.release()
+    where = f"; {written} PNG frames in {out}" if out is not None else ""
+    shot = f"; screenshot {args.screenshot}" if args.screenshot else ""
+    state = getattr(phase, "value", phase)
+    print(f"ran {frames} frames ({frames / HEADLESS_FPS if not live else args.seconds:.1f} s), "
+          f"{state or 'no wizard'} at the end{where}{shot}")  # fmt: skip
     return 0

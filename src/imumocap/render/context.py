@@ -23,7 +23,10 @@ from numpy.typing import NDArray
 
 from imumocap.errors import RenderError
 
-HEADLESS_HINT = "run headless instead: imumocap replay REC --headless --frames DIR"
+HEADLESS_HINT = (
+    "run headless instead: imumocap run --headless --out DIR (the demo performer to PNG frames) "
+    "or imumocap replay REC --headless --frames DIR"
+)
 #: GL_RENDERER substrings of CPU rasterisers, where multisampling triples the frame time.
 SOFTWARE_RENDERERS = ("llvmpipe", "softpipe", "swrast", "software rasterizer")
 #: Set once this process has made a standalone EGL context (see create_window).

@@ -6,9 +6,11 @@ then scripted moves that the walk clip lacks:
 1. the calibration poses of the default wizard schedule, from the moment the source starts:
    attention (sampled at 4 s), modified T-pose (8 s), attention again (12 s), each held with a
    little imperfection;
-2. then, looping forever: walking, stopping, a crouch (thighs forward, shins back, the torso
-   leaning a little: the foot-anchored solver lowers the body), standing up, pointing (the right
-   arm raised straight toward the screen, the game's aim), lowering the arm, walking again.
+2. then, looping forever: walking toward the screen, stopping, a crouch (thighs forward, shins
+   back, the torso leaning a little: the foot-anchored solver lowers the body), standing up,
+   pointing (the right arm raised straight toward the screen, the game's aim), lowering the arm,
+   turning round, walking back and turning to the screen again, so the performer stays in the
+   room.
 
 :meth:`DemoSource.perform_calibration` (the app calls it when C or Y starts the wizard) makes the
 performer do the poses again from a given instant, on the same schedule: it moves from wherever
@@ -44,8 +46,9 @@ Array = NDArray[np.float64]
 
 #: Rate of the precomputed performance and of the sensors.
 RATE_HZ = 100.0
-#: Walk cycles in each pass of the loop.
-WALK_CYCLES = 6
+#: Walk cycles in each pass of the loop, toward the screen and (turned round) back again: the
+#: performer stays in the room however long the demo runs.
+WALK_CYCLES = 4
 
 
 class DemoStatus(NamedTuple):
@@ -136,6 +139,15 @@ def build_performance(rate_hz: float = RATE_HZ, walk_cycles: int = WALK_CYCLES) 
         n = round(duration_s * rate_hz)
         parts.append(np.repeat(parts[-1][-1:], n, axis=0))
 
+    def turn(yaw_from: float, yaw_to: float, duration_s: float) -> None:
+        # Turning on the spot in attention: the whole body about the vertical.
+        n = max(round(duration_s * rate_hz), 1)
+        yaw = yaw_from + (yaw_to - yaw_from) * _smoothstep(np.arange(1, n + 1) / n)
+        parts.append(quat.multiply(quat.about_z(yaw)[:, None, :], ATTENTION[None]))
+
+    def facing(yaw: float, q: Array) -> Array:
+        return quat.multiply(quat.about_z(yaw), q)
+
     go(ATTENTION, 1.0, "stand")
     hold(0.5)
     go(CROUCH, 1.5, "crouch")
@@ -145,14 +157,33 @@ def build_performance(rate_hz: float = RATE_HZ, walk_cycles: int = WALK_CYCLES) 
     go(POINT, 1.0, "point")
     hold(3.0)
     go(ATTENTION, 1.0, "stand")
+    # Back to where the pass started: turn round, walk the same steps the other way, turn back to
+    # the screen. Both walks are the same motion turned by 180 degrees, so the foot-anchored solver
+    # moves the avatar by the same distance each way and it stays in the room however long the
+    # demo runs.
+    segments.append((t_now(), "turn"))
+    turn(0.0, np.pi, 2.0)
+    n_back = sum(part.shape[0] for part in parts)
+    go(facing(np.pi, walk.q_world_bone[0]), 1.0, "walk back")
+    parts.append(facing(np.pi, walk.q_world_bone))
+    go(facing(np.pi, ATTENTION), 1.0, "stand")
+    segments.append((t_now(), "turn"))
+    turn(np.pi, 2.0 * np.pi, 2.0)
     go(walk.q_world_bone[0], 1.0, "walk")
     q = np.concatenate(parts)
     t = np.arange(q.shape[0]) / rate_hz
-    # The root is not seen by the sensors; the walk's path, then standing where it stopped.
+    # The root is not seen by the sensors; an indication only: the walk's path, standing where it
+    # stopped, the path back, standing where the pass began.
     p = np.empty((q.shape[0], 3))
     n_walk = walk.q_world_bone.shape[0]
     p[:n_walk] = walk.p_world_root
-    p[n_walk:] = walk.p_world_root[-1]
+    p[n_walk:n_back] = walk.p_world_root[-1]
+    back = walk.p_world_root[-1] + quat.rotate(
+        quat.about_z(np.pi), walk.p_world_root - walk.p_world_root[0]
+    )
+    k = min(back.shape[0], q.shape[0] - n_back)
+    p[n_back : n_back + k] = back[:k]
+    p[n_back + k :] = back[k - 1]
     return Performance(t, quat.normalize(q), p, tuple(segments))
 
 
