@@ -96,7 +96,8 @@ def test_the_loop_walks_crouches_points_and_repeats(demo):
         act = demo.activity_at(position)
         if not seen or seen[-1] != act:
             seen.append(act)
-    assert seen[:4] == ["calibration", "walk", "stand", "crouch"]
+    assert seen[:5] == ["calibration", "point", "stand", "walk", "stand"]
+    assert "crouch" in seen and "walk back" in seen
     assert "point" in seen
     assert seen.count("crouch") >= 2  # the loop repeats
     # Truth in the crouch: thighs forward (knees toward +Y), shins back.
@@ -167,7 +168,8 @@ def test_perform_calibration_repeats_the_poses_on_the_wizard_schedule(demo, head
     for pose, t in demo.calibration_times().items():
         demo.pump(100.0 + t)
         first[pose] = _readings(demo)
-    t_req = demo.loop_start_s + 3.3  # walking
+    walk_t = next(t for t, n in demo.performance.segments if n == "walk")
+    t_req = demo.loop_start_s + walk_t + 3.3  # walking
     for position in np.arange(demo.loop_start_s, t_req, 0.01):
         demo.pump(100.0 + position)
     assert demo.activity_at(t_req) == "walk"
@@ -184,7 +186,10 @@ def test_perform_calibration_repeats_the_poses_on_the_wizard_schedule(demo, head
         # The same pose as at start-up (noise and drift of the mild suit aside).
         assert np.degrees(quat.angle_between(again, first[pose])).max() < 2.0, pose
     end = t_req + (cd + 1.25 if heading_only else demo.loop_start_s)
-    assert demo.activity_at(end - 0.01) == "calibration" and demo.activity_at(end + 0.5) == "walk"
+    # ... then the activity loop from its start
+    first_activity = demo.performance.segments[0][1]
+    assert demo.activity_at(end - 0.01) == "calibration"
+    assert demo.activity_at(end + 0.5) == first_activity
     cal = calibrate(first["attention"], first["tpose"], first["attention_final"],
                     Config().calibration)  # fmt: skip
     errs = []

@@ -8,7 +8,8 @@ then scripted moves that the walk clip lacks:
    little imperfection;
 2. then, looping forever: walking toward the screen, stopping, a crouch (thighs forward, shins
    back, the torso leaning a little: the foot-anchored solver lowers the body), standing up,
-   pointing (the right arm raised straight toward the screen, the game's aim), lowering the arm,
+   pointing (the right arm raised straight toward the screen, the game's aim, then swept across
+   the front row by row, so it passes through any target), lowering the arm,
    turning round, walking back and turning to the screen again, so the performer stays in the
    room.
 
@@ -107,6 +108,26 @@ CROUCH = _pose(
 POINT = _pose(upper_arm_r=(95.0, 0.0, 0.0), forearm_r=(95.0, 0.0, 0.0))
 
 
+def _aim(azimuth_deg: float, elevation_deg: float) -> Array:
+    """The right arm straight toward a direction in front (azimuth to the right of +Y, elevation
+    above the horizontal): the shortest rotation of the hanging arm onto it."""
+    az, el = np.radians(azimuth_deg), np.radians(elevation_deg)
+    d = np.array([np.sin(az) * np.cos(el), np.cos(az) * np.cos(el), np.sin(el)])
+    down = np.array([0.0, 0.0, -1.0])
+    axis = np.cross(down, d)
+    q_arm = quat.from_axis_angle(axis, np.arccos(np.clip(d @ down, -1.0, 1.0)))
+    q = np.tile(quat.IDENTITY, (N_BONES, 1))
+    q[BONE_INDEX["upper_arm_r"]] = q_arm
+    q[BONE_INDEX["forearm_r"]] = q_arm
+    return q
+
+
+#: Rows of the aiming sweep after pointing straight ahead: elevations (deg), each swept from the
+#: left to the right edge of the game's spawn cone (+-35 deg), so the arm passes every target.
+AIM_SWEEP_ELEVATIONS_DEG = (28.0, 12.0, -4.0)
+AIM_SWEEP_AZIMUTH_DEG = 35.0
+
+
 def _smoothstep(u: Array) -> Array:
     u = np.clip(u, 0.0, 1.0)
     return u * u * (3.0 - 2.0 * u)
@@ -120,15 +141,18 @@ def _blend(q_from: Array, q_to: Array, duration_s: float, rate_hz: float) -> Arr
 
 
 def build_performance(rate_hz: float = RATE_HZ, walk_cycles: int = WALK_CYCLES) -> Performance:
-    """One pass of the activity loop, starting and ending in the walk clip's first frame."""
+    """One pass of the activity loop, starting and ending in attention, facing the screen."""
     from imumocap.motion.deepmimic import load_deepmimic, loop, resample, shipped_clip
 
     walk = resample(loop(load_deepmimic(shipped_clip("walk")), walk_cycles), rate_hz)
-    parts: list[Array] = [walk.q_world_bone]
-    segments: list[tuple[float, str]] = [(0.0, "walk")]
+    parts: list[Array] = [ATTENTION[None].copy()]
+    segments: list[tuple[float, str]] = [(0.0, "point")]
 
     def t_now() -> float:
         return sum(p.shape[0] for p in parts) / rate_hz
+
+    def frames() -> int:
+        return sum(p.shape[0] for p in parts)
 
     def go(target: Array, duration_s: float, name: str | None = None) -> None:
         if name is not None:
@@ -148,39 +172,47 @@ def build_performance(rate_hz: float = RATE_HZ, walk_cycles: int = WALK_CYCLES) 
     def facing(yaw: float, q: Array) -> Array:
         return quat.multiply(quat.about_z(yaw), q)
 
+    # At the spot where the calibration was done, facing the screen: point straight ahead, then
+    # sweep the straight arm across the front row by row, so that wherever the game put its
+    # target the arm passes through the aim cone (the demo shows hits, explosions and, after three
+    # hits, moving targets).
+    go(POINT, 1.0)
+    hold(1.5)
+    for elevation in AIM_SWEEP_ELEVATIONS_DEG:
+        go(_aim(-AIM_SWEEP_AZIMUTH_DEG, elevation), 0.8)
+        go(_aim(AIM_SWEEP_AZIMUTH_DEG, elevation), 2.2)
+    go(ATTENTION, 1.0, "stand")
+    go(walk.q_world_bone[0], 1.0, "walk")
+    n_walk = frames()
+    parts.append(walk.q_world_bone)
+    n_stop = frames()
     go(ATTENTION, 1.0, "stand")
     hold(0.5)
     go(CROUCH, 1.5, "crouch")
     hold(1.5)
     go(ATTENTION, 1.5, "stand")
     hold(0.5)
-    go(POINT, 1.0, "point")
-    hold(3.0)
-    go(ATTENTION, 1.0, "stand")
     # Back to where the pass started: turn round, walk the same steps the other way, turn back to
     # the screen. Both walks are the same motion turned by 180 degrees, so the foot-anchored solver
     # moves the avatar by the same distance each way and it stays in the room however long the
     # demo runs.
     segments.append((t_now(), "turn"))
     turn(0.0, np.pi, 2.0)
-    n_back = sum(part.shape[0] for part in parts)
     go(facing(np.pi, walk.q_world_bone[0]), 1.0, "walk back")
+    n_back = frames()
     parts.append(facing(np.pi, walk.q_world_bone))
     go(facing(np.pi, ATTENTION), 1.0, "stand")
     segments.append((t_now(), "turn"))
     turn(np.pi, 2.0 * np.pi, 2.0)
-    go(walk.q_world_bone[0], 1.0, "walk")
     q = np.concatenate(parts)
     t = np.arange(q.shape[0]) / rate_hz
-    # The root is not seen by the sensors; an indication only: the walk's path, standing where it
-    # stopped, the path back, standing where the pass began.
-    p = np.empty((q.shape[0], 3))
-    n_walk = walk.q_world_bone.shape[0]
-    p[:n_walk] = walk.p_world_root
-    p[n_walk:n_back] = walk.p_world_root[-1]
-    back = walk.p_world_root[-1] + quat.rotate(
-        quat.about_z(np.pi), walk.p_world_root - walk.p_world_root[0]
-    )
+    # The root is not seen by the sensors; an indication only: standing, the walk's path, standing
+    # where it stopped, the path back, standing where the pass began.
+    path = walk.p_world_root - walk.p_world_root[0]
+    p = np.zeros((q.shape[0], 3))
+    p[n_walk:n_stop] = path
+    p[n_stop:] = path[-1]
+    back = path[-1] + quat.rotate(quat.about_z(np.pi), path)
     k = min(back.shape[0], q.shape[0] - n_back)
     p[n_back : n_back + k] = back[:k]
     p[n_back + k :] = back[k - 1]
