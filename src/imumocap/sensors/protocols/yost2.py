@@ -26,6 +26,7 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
+from imumocap.sensors.protocols._header import BitfieldHeaderLayout, HeaderField
 from imumocap.sensors.sample import Quat, Vec3
 
 # ---------------------------------------------------------------------------------------------
@@ -240,13 +241,13 @@ def serial_at_lid_data(logical_id: int, serial: int) -> bytes:
 # Response header
 
 _FIELDS = (
-    (HDR_SUCCESS, "failed", "B"),
-    (HDR_TIMESTAMP, "timestamp_us", "I"),
-    (HDR_ECHO, "echo", "B"),
-    (HDR_CHECKSUM, "checksum", "B"),
-    (HDR_LOGICAL_ID, "logical_id", "B"),
-    (HDR_SERIAL, "serial", "I"),
-    (HDR_LENGTH, "length", "B"),
+    HeaderField(HDR_SUCCESS, "failed", "B"),
+    HeaderField(HDR_TIMESTAMP, "timestamp_us", "I"),
+    HeaderField(HDR_ECHO, "echo", "B"),
+    HeaderField(HDR_CHECKSUM, "checksum", "B"),
+    HeaderField(HDR_LOGICAL_ID, "logical_id", "B"),
+    HeaderField(HDR_SERIAL, "serial", "I"),
+    HeaderField(HDR_LENGTH, "length", "B"),
 )
 
 
@@ -262,37 +263,17 @@ class ResponseHeader(NamedTuple):
     length: int | None = None
 
 
-class HeaderLayout:
+class HeaderLayout(BitfieldHeaderLayout[ResponseHeader]):
     """The byte layout that a header bitfield implies (fields in bit order, big-endian)."""
 
     def __init__(self, bits: int) -> None:
-        if bits & ~0x7F:
-            raise ValueError(f"unknown response-header bits in 0x{bits:02X}")
-        self.bits = bits
-        self.names = tuple(name for bit, name, _ in _FIELDS if bits & bit)
-        self.struct = struct.Struct(">" + "".join(fmt for bit, _, fmt in _FIELDS if bits & bit))
-        self.size = self.struct.size
-        self._offsets: dict[str, int] = {}
-        off = 0
-        for bit, name, fmt in _FIELDS:
-            if bits & bit:
-                self._offsets[name] = off
-                off += struct.calcsize(">" + fmt)
-
-    def offset(self, name: str) -> int | None:
-        """Byte offset of a one-byte field inside the header, ``None`` if absent."""
-        return self._offsets.get(name)
-
-    def unpack(self, data: bytes | bytearray | memoryview, offset: int = 0) -> ResponseHeader:
-        values = self.struct.unpack_from(data, offset)
-        return ResponseHeader(**dict(zip(self.names, values, strict=False)))
-
-    def pack(self, header: ResponseHeader) -> bytes:
-        values = []
-        for name in self.names:
-            v = getattr(header, name)
-            values.append(0 if v is None else v)
-        return self.struct.pack(*values)
+        super().__init__(
+            bits,
+            fields=_FIELDS,
+            byte_order=">",
+            header_type=ResponseHeader,
+            label="response-header",
+        )
 
 
 # ---------------------------------------------------------------------------------------------
@@ -408,7 +389,7 @@ class StreamParser:
         self._off_chk = lo.offset("checksum")
         self._off_lid = lo.offset("logical_id")
         self._off_len = lo.offset("length")
-        self._off_ts = lo._offsets.get("timestamp_us")
+        self._off_ts = lo.offset("timestamp_us")
         self._buf = bytearray()
         self.rejects: list[Reject] = []
         self.frames = 0

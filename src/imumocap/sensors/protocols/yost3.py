@@ -39,6 +39,7 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
+from imumocap.sensors.protocols._header import BitfieldHeaderLayout, HeaderField
 from imumocap.sensors.protocols.yost2 import Reject, StreamRecord, quat_from_wire
 from imumocap.sensors.sample import Quat
 
@@ -238,12 +239,12 @@ def parse_read_reply(line: bytes | str, keys: Sequence[str]) -> dict[str, str | 
 # Response header
 
 _FIELDS = (
-    (HDR_STATUS, "status", "b"),
-    (HDR_TIMESTAMP, "timestamp_us", "I"),
-    (HDR_ECHO, "echo", "B"),
-    (HDR_CHECKSUM, "checksum", "B"),
-    (HDR_SERIAL, "serial", "I"),
-    (HDR_LENGTH, "length", "H"),
+    HeaderField(HDR_STATUS, "status", "b"),
+    HeaderField(HDR_TIMESTAMP, "timestamp_us", "I"),
+    HeaderField(HDR_ECHO, "echo", "B"),
+    HeaderField(HDR_CHECKSUM, "checksum", "B"),
+    HeaderField(HDR_SERIAL, "serial", "I"),
+    HeaderField(HDR_LENGTH, "length", "H"),
 )
 
 
@@ -258,29 +259,13 @@ class ResponseHeader(NamedTuple):
     length: int | None = None
 
 
-class HeaderLayout:
+class HeaderLayout(BitfieldHeaderLayout[ResponseHeader]):
     """The byte layout a Gen-3 header bitfield implies (fields in bit order, little-endian)."""
 
     def __init__(self, bits: int) -> None:
-        if bits & ~HDR_ALL:
-            raise ValueError(f"unknown Gen-3 header bits in 0x{bits:02X}")
-        self.bits = bits
-        self.names = tuple(name for bit, name, _ in _FIELDS if bits & bit)
-        self.struct = struct.Struct("<" + "".join(fmt for bit, _, fmt in _FIELDS if bits & bit))
-        self.size = self.struct.size
-        self.offsets: dict[str, int] = {}
-        off = 0
-        for bit, name, fmt in _FIELDS:
-            if bits & bit:
-                self.offsets[name] = off
-                off += struct.calcsize("<" + fmt)
-
-    def unpack(self, data: bytes | bytearray | memoryview, offset: int = 0) -> ResponseHeader:
-        values = self.struct.unpack_from(data, offset)
-        return ResponseHeader(**dict(zip(self.names, values, strict=True)))
-
-    def pack(self, header: ResponseHeader) -> bytes:
-        return self.struct.pack(*(getattr(header, n) or 0 for n in self.names))
+        super().__init__(
+            bits, fields=_FIELDS, byte_order="<", header_type=ResponseHeader, label="Gen-3 header"
+        )
 
 
 def reply_packet(
