@@ -3,6 +3,7 @@ assimp, Blender)."""
 
 from __future__ import annotations
 
+import json
 import shutil
 import subprocess
 
@@ -142,25 +143,113 @@ def test_bad_input_is_a_user_error(tmp_path, solved):
         bvh.read_bvh_motion(bad)
 
 
+def _assimp_scene(path, out_path):
+    """Assimp's import of ``path``, written back out by its JSON scene exporter.
+
+    ``assjson`` is a plain dump of assimp's in-memory scene (the node tree with 4x4 row-major
+    transforms, and the animation channels with their keys), so what is read back is assimp's
+    BVH importer with no exporter-side conversion in between.
+    """
+    out = subprocess.run(
+        ["assimp", "export", str(path), str(out_path), "-fassjson"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert out.returncode == 0, out.stderr + out.stdout
+    return json.loads(out_path.read_text())
+
+
+def _assimp_key(keys, frame):
+    """The value of an assimp key list at ``frame``: a single key holds for the whole clip
+    (assimp's BVH importer writes one position key for a joint without position channels)."""
+    if len(keys) == 1:
+        return keys[0][1]
+    t, value = keys[frame]
+    assert t == pytest.approx(frame)
+    return value
+
+
+def _assimp_world_positions(scene, frame=None):
+    """World positions (BVH axes, file units) of every node, composing transforms down the tree.
+
+    ``frame=None`` uses the nodes' own transforms (the rest pose: OFFSETs only); otherwise a
+    node with an animation channel takes ``T(position key) R(rotation key)`` of that frame
+    (assimp keys: time in frames, quaternions (w, x, y, z)).
+    """
+    channels = {} if frame is None else {c["name"]: c for c in scene["animations"][0]["channels"]}
+    out = {}
+
+    def visit(node, m_parent):
+        m_local = np.array(node["transformation"], dtype=np.float64).reshape(4, 4)
+        ch = channels.get(node["name"])
+        if ch is not None:
+            m_local = np.eye(4)
+            w, x, y, z = _assimp_key(ch["rotationkeys"], frame)
+            m_local[:3, :3] = Rotation.from_quat([x, y, z, w]).as_matrix()
+            m_local[:3, 3] = _assimp_key(ch["positionkeys"], frame)
+        m_world = m_parent @ m_local
+        out[node["name"]] = m_world[:3, 3].copy()
+        for child in node.get("children", []):
+            visit(child, m_world)
+
+    visit(scene["rootnode"], np.eye(4))
+    return out
+
+
+def _assimp_name(name):
+    """Assimp names a BVH End Site ``EndSite_<joint>``; ours is ``<joint>_end``."""
+    return "EndSite_" + name[: -len("_end")] if name.endswith("_end") else name
+
+
 @pytest.mark.skipif(shutil.which("assimp") is None, reason="assimp (assimp-utils) not installed")
-def test_assimp_reads_the_export(tmp_path):
+@pytest.mark.parametrize("units", ["m", "cm"])
+def test_assimp_round_trip_rest_and_animated_positions_within_1mm(tmp_path, units):
     skel = Skeleton.from_body()
     rng = np.random.default_rng(2)
-    q = quat.from_rotvec(rng.normal(0.0, 0.3, (50, 10, 3)))
+    t_n = 50
+    q = quat.from_rotvec(rng.normal(0.0, 0.3, (t_n, 10, 3)))
     from imumocap.skeleton.solver import solve_batch
 
-    seq = solve_batch(skel, None, np.arange(50) / 100.0, q)
-    path = bvh.write_bvh(tmp_path / "a.bvh", seq, skel.rest_joints())
-    out = subprocess.run(["assimp", "info", str(path)], capture_output=True, text=True, timeout=60)
-    assert out.returncode == 0, out.stderr
-    fields = {}
-    for line in out.stdout.splitlines():
-        key, sep, value = line.partition(":")
-        if sep and value.strip().isdigit():
-            fields[key.strip()] = int(value.strip())
-    assert fields["Animations"] == 1
-    assert fields["Animation Channels"] == len(bvh.HIERARCHY)
-    assert fields["Nodes"] == len(bvh.HIERARCHY) + 5  # joints plus the five End Sites
+    seq = solve_batch(skel, None, np.arange(t_n) / 100.0, q)
+    p_rest = skel.rest_joints()
+    path = bvh.write_bvh(tmp_path / "a.bvh", seq, p_rest, units=units)
+    scene = _assimp_scene(path, tmp_path / "a.json")
+    scale = 100.0 if units == "cm" else 1.0
+
+    # Structure: one node per joint plus the five End Sites, one animation of T frames.
+    nodes = _assimp_world_positions(scene)
+    assert set(nodes) == {_assimp_name(n) for n in bvh.JOINT_OF}
+    (anim,) = scene["animations"]
+    assert anim["tickspersecond"] == pytest.approx(100.0, rel=1e-6)
+    assert {c["name"] for c in anim["channels"]} == {bj.name for bj in bvh.HIERARCHY}
+    assert all(len(c["rotationkeys"]) == t_n for c in anim["channels"])
+
+    # Rest pose: assimp's composed OFFSETs against the attention-pose joints (root at origin).
+    p_head = p_rest[JOINT_INDEX["neck"]] + [0.0, 0.0, bvh.HEAD_STUB_M]
+    worst_rest = 0.0
+    for name, joint in bvh.JOINT_OF.items():
+        p_joint = p_head if joint == "head" else p_rest[JOINT_INDEX[joint]]
+        p_expect = p_joint - p_rest[JOINT_INDEX["pelvis"]]
+        p_world = bvh.M_BVH_WORLD.T @ nodes[_assimp_name(name)] / scale
+        worst_rest = max(worst_rest, float(np.linalg.norm(p_world - p_expect)))
+    assert worst_rest <= 1e-3
+
+    # Animation: every frame against the solver's joint positions (our forward kinematics);
+    # the head stub, which is not a skeleton joint, against the exporter's BVH kinematics.
+    p_head_fk = bvh.forward_kinematics(seq.q_world_bone, seq.p_world_joint[:, 0], p_rest)
+    worst = 0.0
+    for f in range(t_n):
+        pos = _assimp_world_positions(scene, f)
+        for name, joint in bvh.JOINT_OF.items():
+            p_expect = (
+                p_head_fk[name][f] if joint == "head" else seq.p_world_joint[f, JOINT_INDEX[joint]]
+            )
+            p_world = bvh.M_BVH_WORLD.T @ pos[_assimp_name(name)] / scale
+            worst = max(worst, float(np.linalg.norm(p_world - p_expect)))
+    assert worst <= 1e-3
+    # The frames really move: a pose far from the rest pose was checked.
+    assert np.ptp(seq.p_world_joint[:, JOINT_INDEX["wrist_l"]], axis=0).max() > 0.1
 
 
 def test_blender_imports_the_export(tmp_path, solved):
