@@ -247,3 +247,40 @@ def test_eval_prints_the_options_it_used_and_config_reaches_every_command(tmp_pa
     assert main(["eval", "--truth", "walk", str(rec), "--calibration-times", "4,8,16"]) == 0
     out = capsys.readouterr().out
     assert "contact ankle" in out and "use_bow false" in out and "(defaults)" in out
+
+
+def test_parallel_export_reports_each_workers_warnings_on_one_line(tmp_path, capfd):
+    """--jobs 2: the warnings raised in the workers reach the user one line each, prefixed by
+    the recording's name; the damaged files export to the same poses as the clean one."""
+    clean = tmp_path / "clean.csv"
+    assert main(["simulate", "walk", "--out", str(clean), "--loop", "2", "--errors-off"]) == 0
+    lines = clean.read_text().splitlines(keepends=True)
+    head, rows = lines[0], lines[1:]
+    # a: 12 rows on channel 99 in the middle, and a last line cut short by a crash
+    extra = [f"{5.0 + k * 0.01!r},99,1.0,0.0,0.0,0.0\n" for k in range(12)]
+    a = tmp_path / "a.csv"
+    a.write_text(head + "".join(rows[:4000] + extra + rows[4000:]) + "20.5,13,0.9")
+    # b: three pairs of torso (channel 14) rows swapped: three rows go back in time
+    torso = [i for i, r in enumerate(rows) if r.split(",")[1] == "14"]
+    swapped = list(rows)
+    for k in (50, 400, 800):
+        i, j = torso[k], torso[k + 1]
+        swapped[i], swapped[j] = swapped[j], swapped[i]
+    b = tmp_path / "b.csv"
+    b.write_text(head + "".join(swapped))
+    capfd.readouterr()
+    out = tmp_path / "out"
+    assert main(["export", str(a), str(b), "--csv", str(out), "--jobs", "2", "--quiet"]) == 0
+    err = capfd.readouterr().err
+    warn_lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert len(warn_lines) == 3, err
+    assert f"imumocap: warning: {a}: 12 rows on channel 99, which no bone uses: ignored" in err
+    assert f"imumocap: warning: {b}: 3 rows on channel 14 (torso) go back in time: sorted" in err
+    (cut,) = [ln for ln in warn_lines if "cut short" in ln]
+    assert cut.startswith(f"imumocap: warning: {a}: line {len(lines) + 13} is cut short (")
+    assert cut.endswith("; dropped it")
+    assert main(["export", str(clean), "--csv", str(tmp_path / "clean_pose.csv"), "--quiet"]) == 0
+    assert capfd.readouterr().err == ""
+    want = (tmp_path / "clean_pose.csv").read_text()
+    assert (out / "a.csv").read_text() == want
+    assert (out / "b.csv").read_text() == want

@@ -9,7 +9,7 @@ from imumocap.config import Config
 from imumocap.errors import ImuMocapError
 from imumocap.eval import pipeline
 from imumocap.eval.simulate import ErrorModel, simulate
-from imumocap.io.recording import Recording
+from imumocap.io.recording import Recording, RecordingWarning
 from imumocap.motion.deepmimic import load_deepmimic, loop, shipped_clip, skeleton_from_rig
 
 
@@ -250,3 +250,160 @@ def test_bow_configuration_on_a_recording_without_the_bow_is_a_clear_error(walk,
     # times given by hand are taken as given: the calibration then finds no bow in them
     with pytest.raises(ImuMocapError, match="did not rotate between attention and bow"):
         pipeline.solve_stream(rec, cfg, rig, calibration_times=[4.0, 8.0, 10.0, 12.0])
+
+
+# --- smoothing: the live app's filters on the frame clock -----------------------------------
+
+
+def _capture_solver_input(monkeypatch):
+    """Run the real solver but keep the rotations it was given (the smoothed ones)."""
+    seen = {}
+    real = pipeline.solve_batch
+
+    def spy(skeleton, params, t_s, q_world_bone):
+        seen["t_s"], seen["q"] = t_s, q_world_bone.copy()
+        return real(skeleton, params, t_s, q_world_bone)
+
+    monkeypatch.setattr(pipeline, "solve_batch", spy)
+    return seen
+
+
+@pytest.fixture(scope="module")
+def noisy_walk_recording(walk):
+    return simulate(walk, ErrorModel(seed=5)).to_recording()
+
+
+def test_smoothing_none_is_bit_identical_to_no_smoothing(noisy_walk_recording, rig, monkeypatch):
+    import numpy as np
+
+    rec = noisy_walk_recording
+    default = pipeline.solve_stream(rec, Config(), rig)
+    monkeypatch.setattr(pipeline, "smooth_frames", lambda _config, _t, q: q)
+    without = pipeline.solve_stream(rec, Config(), rig)
+    for name in ("t_s", "q_world_bone", "p_world_joint", "planted"):
+        assert np.array_equal(getattr(default.poses, name), getattr(without.poses, name)), name
+    q = np.ones((3, 10, 4))
+    monkeypatch.undo()
+    assert pipeline.smooth_frames(Config(), np.arange(3.0), q) is q  # no copy, no filter
+
+
+@pytest.mark.parametrize("method", ["blend", "one_euro"])
+def test_smoothing_equals_the_live_smoother_frame_by_frame(
+    noisy_walk_recording, rig, monkeypatch, method
+):
+    """The pipeline's smoothed rotations are the live loop's: one RotationSmoother, reset at
+    the calibration, updated each frame with the frame time, on the calibrated rotations."""
+    import dataclasses
+
+    import numpy as np
+
+    from imumocap.calibration.params import SmoothingParams
+    from imumocap.calibration.smoothing import RotationSmoother
+    from imumocap.skeleton.params import SolverParams
+    from imumocap.skeleton.solver import solve_batch
+
+    rec = noisy_walk_recording
+    seen = _capture_solver_input(monkeypatch)
+    pipeline.solve_stream(rec, Config(), rig)
+    t_s, q_calibrated = seen["t_s"], seen["q"]
+    cfg = dataclasses.replace(Config(), smoothing=SmoothingParams(method=method))
+    solved = pipeline.solve_stream(rec, cfg, rig)
+    smoother = RotationSmoother(cfg.smoothing)
+    smoother.reset()
+    expected = np.stack(
+        [smoother.update(float(t), q) for t, q in zip(t_s, q_calibrated, strict=True)]
+    )
+    np.testing.assert_allclose(seen["q"], expected, rtol=0.0, atol=1e-12)
+    assert np.array_equal(seen["t_s"], t_s)
+    # and the solver ran on them: the output rotations are the smoothed ones, solved
+    ref = solve_batch(rig, SolverParams(), t_s, expected)
+    np.testing.assert_allclose(solved.poses.q_world_bone, ref.q_world_bone, rtol=0.0, atol=1e-12)
+    np.testing.assert_allclose(solved.poses.p_world_joint, ref.p_world_joint, rtol=0, atol=1e-12)
+    # the filter did something (the test can fail)
+    assert np.abs(expected - q_calibrated).max() > 1e-3
+
+
+def test_per_bone_smoothing_touches_only_that_bone(noisy_walk_recording, rig, monkeypatch):
+    import dataclasses
+
+    import numpy as np
+
+    from imumocap.calibration.params import SmoothingParams
+
+    rec = noisy_walk_recording
+    seen = _capture_solver_input(monkeypatch)
+    pipeline.solve_stream(rec, Config(), rig)
+    raw = seen["q"]
+    cfg = dataclasses.replace(Config(), smoothing=SmoothingParams(per_bone={"forearm_r": "blend"}))
+    pipeline.solve_stream(rec, cfg, rig)
+    fr = BONE_INDEX["forearm_r"]
+    others = [i for i in range(10) if i != fr]
+    assert np.array_equal(seen["q"][:, others], raw[:, others])
+    assert np.abs(seen["q"][:, fr] - raw[:, fr]).max() > 1e-3
+    assert pipeline.options_used(cfg)["smoothing"] == {
+        "method": "none",
+        "per_bone": "forearm_r:blend",
+    }
+    assert "smoothing" not in pipeline.options_used(Config())
+
+
+# --- stream warnings: unmapped channels, time going back --------------------------------------
+
+
+def _with_rows(rec, t_s, channel, q):
+    import numpy as np
+
+    return Recording.from_arrays(
+        np.concatenate([rec.t_s, t_s]),
+        np.concatenate([rec.channel, channel]),
+        np.concatenate([rec.q_ref_sensor, q]),
+        events=rec.events,
+    )
+
+
+def _streams_equal(a, b):
+    import numpy as np
+
+    assert len(a) == len(b)
+    for sa, sb in zip(a, b, strict=True):
+        assert np.array_equal(sa.t_s, sb.t_s) and np.array_equal(sa.q, sb.q)
+
+
+def test_rows_on_an_unmapped_channel_are_ignored_with_one_warning(walk):
+    import numpy as np
+
+    rec = simulate(walk, ErrorModel(seed=1)).to_recording()
+    clean = pipeline.split_channels(rec, Config().channels)
+    rng = np.random.default_rng(0)
+    q = rng.normal(size=(13, 4))
+    damaged = _with_rows(rec, np.linspace(5.0, 6.0, 13), np.array([99] * 12 + [7]), q)
+    with pytest.warns(RecordingWarning) as caught:
+        got = pipeline.split_channels(damaged, Config().channels)
+    msgs = sorted(str(w.message) for w in caught)
+    assert msgs == [
+        "1 row on channel 7, which no bone uses: ignored",
+        "12 rows on channel 99, which no bone uses: ignored",
+    ]
+    _streams_equal(got, clean)
+
+
+def test_rows_going_back_in_time_are_sorted_with_one_warning(walk, rig):
+    import warnings
+
+    import numpy as np
+
+    rec = simulate(walk, ErrorModel(seed=1)).to_recording()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # a clean recording warns of nothing
+        clean = pipeline.split_channels(rec, Config().channels)
+    torso = np.flatnonzero(rec.channel == 14)
+    order = np.arange(len(rec))
+    for k in (100, 500, 900):  # three adjacent swaps: three rows earlier than the row before
+        order[[torso[k], torso[k + 1]]] = order[[torso[k + 1], torso[k]]]
+    shuffled = rec.select(order)
+    with pytest.warns(RecordingWarning) as caught:
+        got = pipeline.split_channels(shuffled, Config().channels)
+    assert [str(w.message) for w in caught] == [
+        "3 rows on channel 14 (torso) go back in time: sorted"
+    ]
+    _streams_equal(got, clean)

@@ -219,3 +219,22 @@ def test_csv_recorder_writes_a_readable_stream(tmp_path: Path) -> None:
     np.testing.assert_array_equal(rec.device_t_us[:4], [0, -1, 200, -1])
     np.testing.assert_array_equal(rec.accel[1], [0.0, 0.0, 9.81])
     assert np.isnan(rec.accel[0]).all() and np.isnan(rec.gyro).all()
+
+
+def test_rows_out_of_time_order_are_read_in_file_order_without_a_warning(tmp_path):
+    """The reader keeps the file's row order; the pipeline counts the rows that go back in
+    time per channel, warns once and sorts them (``imumocap.eval.pipeline.split_channels``)."""
+    path = tmp_path / "back.csv"
+    path.write_text(
+        "t_s,channel,qw,qx,qy,qz\n"
+        "0.00,14,1,0,0,0\n"
+        "0.02,14,1,0,0,0\n"
+        "0.01,14,0,1,0,0\n"
+        "0.01,99,1,0,0,0\n"
+    )
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        rec = read_csv_stream(path)
+    np.testing.assert_array_equal(rec.t_s, [0.0, 0.02, 0.01, 0.01])
+    np.testing.assert_array_equal(rec.channel, [14, 14, 14, 99])
+    np.testing.assert_array_equal(rec.q_ref_sensor[2], [0.0, 1.0, 0.0, 0.0])

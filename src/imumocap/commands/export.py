@@ -4,12 +4,16 @@ Each recording is calibrated with the poses it holds (its wizard events, ``--cal
 or the default 4/8/12 s schedule from the first sample), every channel is resampled onto one
 frame clock, the foot-anchored solver places the bones, and the frames are written. Several
 recordings are exported in parallel (``--jobs``); ``--bvh`` and ``--csv`` then name directories.
+The calibrated rotations are smoothed by the configuration's ``smoothing`` section, as the live app
+smooths them. Warnings about a recording (a cut-short last line, rows on a channel no bone uses,
+rows out of time order) are printed one line each, prefixed by the recording's name.
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -89,7 +93,35 @@ class ExportJob:
 
 
 def export_one(job: ExportJob) -> dict[str, object]:
-    """Export one recording (a worker process runs this)."""
+    """Export one recording (a worker process runs this).
+
+    The warnings raised on the way are collected, not shown (a worker's warning hook is not the
+    command line's): the result's ``warnings`` lists ``(category, message)`` for the parent to
+    re-emit with :func:`emit_warnings`.
+    """
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        result = _export(job)
+    result["warnings"] = [(w.category, str(w.message)) for w in caught]
+    return result
+
+
+def emit_warnings(job: ExportJob, result: dict[str, object]) -> None:
+    """Re-emit a job's collected warnings here, each prefixed by the recording's name (once
+    when the message names the recording already, as the readers' messages do)."""
+    seen = set()
+    collected = result.get("warnings") or []
+    assert isinstance(collected, list)
+    for category, message in collected:
+        if message in seen:  # the same message twice is one line
+            continue
+        seen.add(message)
+        named = message.startswith((job.rec, str(Path(job.rec))))
+        text = message if named else f"{job.rec}: {message}"
+        warnings.warn(text, category, stacklevel=2)
+
+
+def _export(job: ExportJob) -> dict[str, object]:
     cfg = config_mod.load(job.config)
     skeleton = pipeline.load_skeleton(job.skeleton, cfg)
     rec = pipeline.load_stream(job.rec)
@@ -162,7 +194,7 @@ def run(args: argparse.Namespace) -> int:
         )
         for r, b, c in zip(args.recordings, bvhs, csvs, strict=True)
     ]
-    results = pipeline.run_jobs(export_one, jobs, args.jobs, "export")
+    results = pipeline.run_jobs(export_one, jobs, args.jobs, "export", on_done=emit_warnings)
     for res in results:
         outs = ", ".join(res["written"])
         print(

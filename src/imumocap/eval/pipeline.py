@@ -11,7 +11,8 @@ The steps, each a function so tests and tools can call them on their own:
    samples around each frame time, or latest-sample-hold);
 4. :func:`solve_stream` calibrates with the readings at the pose instants (Eq. 2-8; averaged
    over the last ``sample_window_s`` of each countdown when set, :func:`pose_readings`), applies
-   the calibration to every frame and runs the foot-anchored solver (Eq. 9-10);
+   the calibration to every frame, smooths the rotations as the live app does
+   (``config.smoothing``, :func:`smooth_frames`) and runs the foot-anchored solver (Eq. 9-10);
 5. :func:`export_files` writes BVH and pose CSV; :func:`evaluate` scores against a truth motion.
 """
 
@@ -20,6 +21,7 @@ from __future__ import annotations
 import itertools
 import json
 import os
+import warnings
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -31,10 +33,11 @@ from numpy.typing import NDArray
 from imumocap.bones import BONES, N_BONES
 from imumocap.calibration.calibrate import Calibration, calibrate
 from imumocap.calibration.params import CalibrationParams
+from imumocap.calibration.smoothing import RotationSmoother
 from imumocap.config import Config
 from imumocap.errors import ImuMocapError
 from imumocap.geometry import quat
-from imumocap.io.recording import Recording, open_stream
+from imumocap.io.recording import Recording, RecordingWarning, open_stream
 from imumocap.skeleton.model import Skeleton
 from imumocap.skeleton.params import SolverParams
 from imumocap.skeleton.pose import PoseSequence
@@ -157,7 +160,25 @@ class ChannelStream:
 
 
 def split_channels(rec: Recording, channels: Mapping[str, int]) -> list[ChannelStream]:
-    """Each bone's samples (BONES order), sorted by time, duplicates of a time dropped."""
+    """Each bone's samples (BONES order), sorted by time, duplicates of a time dropped.
+
+    What the recording holds beyond the ten bones' samples in time order is reported with one
+    :class:`~imumocap.io.recording.RecordingWarning` per channel, and then dealt with:
+
+    - rows on a channel that no bone uses (not in ``channels``) are **ignored**;
+    - rows whose time is earlier than an earlier row's on the same channel (time going back:
+      a logger that merged files or a clock step) are **sorted** into place (stable sort, so rows
+      of equal time keep their file order; the first of equal times is kept).
+    """
+    used = {int(ch) for ch in channels.values()}
+    present, counts = np.unique(rec.channel, return_counts=True)
+    for ch, n in zip(present.tolist(), counts.tolist(), strict=True):
+        if ch not in used:
+            warnings.warn(
+                f"{_rows(n)} on channel {ch}, which no bone uses: ignored",
+                RecordingWarning,
+                stacklevel=2,
+            )
     out = []
     missing = []
     for bone in BONES:
@@ -166,6 +187,13 @@ def split_channels(rec: Recording, channels: Mapping[str, int]) -> list[ChannelS
             missing.append(f"{bone} (channel {channels[bone]})")
             continue
         t = rec.t_s[sel]
+        back = int(np.count_nonzero(t[1:] < np.maximum.accumulate(t)[:-1]))
+        if back:
+            warnings.warn(
+                f"{_rows(back)} on channel {channels[bone]} ({bone}) go back in time: sorted",
+                RecordingWarning,
+                stacklevel=2,
+            )
         order = np.argsort(t, kind="stable")
         t, q = t[order], rec.q_ref_sensor[sel][order]
         keep = np.concatenate(([True], np.diff(t) > 0.0))
@@ -173,6 +201,10 @@ def split_channels(rec: Recording, channels: Mapping[str, int]) -> list[ChannelS
     if missing:
         raise PipelineError(f"recording has no samples for {', '.join(missing)}")
     return out
+
+
+def _rows(n: int) -> str:
+    return f"{n} row" if n == 1 else f"{n} rows"
 
 
 def sample_channel(stream: ChannelStream, t_s: Array, method: str = "slerp") -> Array:
@@ -297,6 +329,13 @@ def solve_stream(
         ``slerp`` or ``hold`` (see :func:`sample_channel`).
     progress
         ``progress(stage, n)`` after each step (for progress bars).
+
+    Notes
+    -----
+    The calibrated rotations are smoothed by ``config.smoothing`` before the solver, frame by
+    frame as the live app does (:func:`smooth_frames`; ``method: none`` leaves them untouched).
+    Unmapped channels and rows out of time order are reported as warnings
+    (:func:`split_channels`).
     """
     if len(rec) == 0:
         raise PipelineError("recording has no samples")
@@ -329,6 +368,7 @@ def solve_stream(
             progress("resample", 1)
     q_world_bone = quat.normalize(cal.apply(q_ref_sensor))
     del q_ref_sensor
+    q_world_bone = smooth_frames(config, t_frames, q_world_bone)
     if progress:
         progress("calibrate", 1)
     poses = solve_batch(
@@ -337,6 +377,25 @@ def solve_stream(
     if progress:
         progress("solve", 1)
     return Solved(poses, cal, times, source, rate, skeleton)
+
+
+def smooth_frames(config: Config, t_s: Array, q_world_bone: Array) -> Array:
+    """``config.smoothing`` over calibrated rotations ``(F, 10, 4)`` at frame times ``t_s (F,)``.
+
+    The live loop's smoothing, replayed on the frame clock: one
+    :class:`~imumocap.calibration.smoothing.RotationSmoother`, reset at the calibration (the
+    pipeline has one, so once, before the first frame), fed every frame in time order with the
+    frame time, between :meth:`Calibration.apply` and the solver. With every bone's method
+    ``none`` the input array itself is returned (bit-identical to no smoothing).
+    """
+    smoother = RotationSmoother(config.smoothing)
+    if not smoother.enabled:
+        return q_world_bone
+    smoother.reset()  # a new calibration: restart the filters, as the live app does
+    out = np.empty_like(q_world_bone)
+    for k in range(t_s.shape[0]):
+        out[k] = smoother.update(float(t_s[k]), q_world_bone[k])
+    return out
 
 
 def options_used(config: Config) -> dict[str, Any]:
@@ -353,6 +412,11 @@ def options_used(config: Config) -> dict[str, Any]:
         },
         "solver": {"contact": solver.contact},
     }
+    sm = config.smoothing
+    if RotationSmoother(sm).enabled:  # shown only when it changes the result
+        out["smoothing"] = {"method": sm.method}
+        if sm.per_bone:
+            out["smoothing"]["per_bone"] = ",".join(f"{b}:{m}" for b, m in sm.per_bone.items())
     if solver.contact == "rocker":
         out["solver"]["rocker_radius_leg_fraction"] = float(solver.rocker_radius_leg_fraction)
         out["solver"]["rocker_forward_offset_m"] = float(solver.rocker_forward_offset_m)
@@ -650,17 +714,28 @@ def shifted_truth(motion: Any, start_s: float) -> Any:
 
 
 def run_jobs(
-    fn: Callable[[Any], Any], jobs: Sequence[Any], n_workers: int, label: str
+    fn: Callable[[Any], Any],
+    jobs: Sequence[Any],
+    n_workers: int,
+    label: str,
+    on_done: Callable[[Any, Any], None] | None = None,
 ) -> list[Any]:
     """Run ``fn`` on each job, in worker processes when there is more than one job and worker.
 
     A progress bar counts finished jobs (tqdm; hidden when stderr is not a terminal).
+    ``on_done(job, result)`` runs in this process as each job finishes (in finishing order), e.g.
+    to re-emit the warnings a worker collected.
     """
     from tqdm import tqdm
 
     workers = n_workers if n_workers > 0 else (os.cpu_count() or 1)
     if len(jobs) <= 1 or workers == 1:
-        return [fn(j) for j in jobs]
+        out = []
+        for j in jobs:
+            out.append(fn(j))
+            if on_done:
+                on_done(j, out[-1])
+        return out
     from concurrent.futures import ProcessPoolExecutor
 
     results: list[Any] = [None] * len(jobs)
@@ -669,7 +744,10 @@ def run_jobs(
         from concurrent.futures import as_completed
 
         for fut in tqdm(as_completed(futures), total=len(jobs), desc=label, disable=None):
-            results[futures[fut]] = fut.result()
+            i = futures[fut]
+            results[i] = fut.result()
+            if on_done:
+                on_done(jobs[i], results[i])
     return results
 
 
