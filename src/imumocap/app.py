@@ -261,6 +261,8 @@ class App:
         self._calibration: Calibration | None = calibration
         self.valid = np.zeros(N_BONES, dtype=bool)
         self.stale = np.zeros(N_BONES, dtype=bool)
+        #: Channels whose going silent was logged to the recording (so each reconnect pairs up).
+        self._logged_silent = np.zeros(N_BONES, dtype=bool)
         self.ages_s = np.full(N_BONES, math.inf)
         self.pose: Pose = self.skeleton.rest_pose()
         self.game_state: GameState | None = None
@@ -487,7 +489,15 @@ class App:
             self.messages.append(f"{what} {', '.join(silent)} silent")
         if self.recorder is not None:
             for k in np.flatnonzero(stale != was_stale).tolist():
-                kind = "disconnect" if stale[k] else "reconnect"
+                if stale[k]:
+                    if not np.isfinite(ages[k]):
+                        continue  # never heard from yet: nothing was lost
+                    kind = "disconnect"
+                elif self._logged_silent[k]:
+                    kind = "reconnect"
+                else:
+                    continue  # its first sample, not a return
+                self._logged_silent[k] = stale[k]
                 self._record_event(kind, now_ns, channel=self._channels[k], bone=BONES[k],
                                    reason="stale")  # fmt: skip
         self.valid, self.stale, self.ages_s = valid, stale, ages

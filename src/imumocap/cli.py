@@ -35,7 +35,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--config",
         dest="global_config",
         metavar="FILE",
-        help="configuration file for the command (same as the command's own --config)",
+        help="configuration file, for the commands that take one (same as their own --config)",
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for info in sorted(pkgutil.iter_modules(commands.__path__), key=lambda m: m.name):

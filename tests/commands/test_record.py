@@ -210,6 +210,9 @@ def test_port_from_url_maps_ids_to_bone_channels() -> None:
     assert record_cmd.port_from_url("yostsim://teapot", None, ch).protocol == "teapot"
     assert record_cmd.port_from_url("yostsim://line", None, ch).protocol == "line"
     assert record_cmd.port_from_url("/dev/ttyACM0", None, ch).protocol == "yost2"
+    # A real teapot board streams one sensor unless told otherwise.
+    teapot = record_cmd.port_from_url("/dev/ttyUSB0", "teapot", ch)
+    assert teapot.protocol == "teapot" and len(teapot.sensor_ids()) == 1
     with pytest.raises(ConfigError, match="speaks yost3"):
         record_cmd.port_from_url("yostsim://wired3", "yost2", ch)
 
@@ -357,4 +360,17 @@ def test_no_samples_from_a_port_that_never_opened_raises_device_error(tmp_path: 
     summary = record_cmd.record(src, Recorder(out), 0.3, clock=lambda: now[0], sleep=sleep)
     with pytest.raises(DeviceError, match=r"^cannot open b://: no such device; nothing recorded$"):
         record_cmd.report(summary, io.StringIO(), io.StringIO())
+    assert not out.exists()
+
+
+def test_without_duration_a_port_that_cannot_open_ends_the_recording_by_itself(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """No --duration and a device that is not there: a one-line error after a moment, not a
+    recording of nothing until Ctrl-C."""
+    out = tmp_path / "n.imurec"
+    t0 = time.monotonic()
+    assert cli.main(["record", str(out), "--quiet", "--url", str(tmp_path / "ttyNOPE")]) == 3
+    assert time.monotonic() - t0 < 10.0
+    assert "cannot open" in capsys.readouterr().err
     assert not out.exists()

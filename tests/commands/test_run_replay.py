@@ -449,3 +449,18 @@ def test_run_headless_needs_somewhere_to_write(capsys):
     assert cli.main(["run", "--headless"]) == 1
     err = capsys.readouterr().err
     assert "--headless needs --out DIR" in err and err.count("\n") == 1
+
+
+@pytest.mark.gl
+def test_recording_from_the_first_frame_logs_no_false_disconnects(tmp_path):
+    """Channels not heard from yet when recording starts are not 'disconnected'."""
+    rec_path = tmp_path / "s.imurec"
+    argv = ["run", "--headless", "--out", str(tmp_path / "f"), "--seconds", "3", "--every", "90",
+            "--width", "160", "--height", "90", "--record", str(rec_path)]  # fmt: skip
+    assert cli.main(argv) == 0
+    from imumocap.io.recording import read_recording
+
+    rec = read_recording(rec_path)
+    kinds = [k for _t, k, _d in rec.events]
+    assert "disconnect" not in kinds and "reconnect" not in kinds
+    assert len(rec.channels()) == 10

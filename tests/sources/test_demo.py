@@ -247,3 +247,30 @@ def test_the_performer_stays_in_the_room_however_long_it_runs(demo):
     # After each pass it is back within 5 cm of where the pass began.
     ends = seq.p_world_joint[one_pass - 1 :: one_pass, 0, :2]
     assert np.linalg.norm(ends - seq.p_world_joint[0, 0, :2], axis=1).max() < 0.05
+
+
+@pytest.mark.gl
+def test_with_the_bow_configured_the_performer_bows_and_the_app_tracks(tmp_path):
+    """config/accurate.yaml (use_bow): the wizard asks for the bow, so the performer does it, and
+    the app reaches tracking at the end of the four-pose schedule."""
+    import dataclasses
+
+    from imumocap.app import App
+    from imumocap.calibration.wizard import Phase
+    from imumocap.clock import FakeClock as AppClock
+    from imumocap.render.context import create_offscreen
+
+    cfg = Config()
+    cfg = dataclasses.replace(cfg, calibration=dataclasses.replace(cfg.calibration, use_bow=True))
+    clock = AppClock(1.0 / 30.0)
+    src = DemoSource(cfg, clock=clock)
+    assert list(src.calibration_times()) == ["attention", "tpose", "bow", "attention_final"]
+    target = create_offscreen(96, 64, 0)
+    app = App(cfg, src, target, clock, record_dir=tmp_path)
+    try:
+        with app:
+            while clock.now_s() < src.loop_start_s + 1.0:
+                app.frame()
+            assert app.wizard_state.phase is Phase.TRACKING
+    finally:
+        target.release()

@@ -7,6 +7,7 @@ import argparse
 import yaml
 
 from imumocap import config as config_mod
+from imumocap.errors import ImuMocapError
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -16,6 +17,9 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    cfg = config_mod.load(args.file or getattr(args, "global_config", None))
+    given = getattr(args, "global_config", None)
+    if args.file and given and args.file != given:
+        raise ImuMocapError(f"two configuration files: --config {given} and {args.file}; give one")
+    cfg = config_mod.load(args.file or given)
     print(yaml.safe_dump(config_mod.to_mapping(cfg), sort_keys=False), end="")
     return 0

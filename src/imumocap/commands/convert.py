@@ -5,7 +5,8 @@ own error); the output's by its extension: ``OUT.csv`` gets the CSV stream forma
 (``t_s,channel,qw,qx,qy,qz``, plus ``ax..az,gx..gz``, ``seq`` and ``device_t_us`` where the
 recording has them), ``OUT.imurec`` the native format. A CSV stream carries no events, so a
 recording's calibration and disconnect events are dropped going to CSV (with a warning), and a
-recording made from CSV has none. Samples survive a round trip bit for bit.
+recording made from CSV has none. Samples survive .imurec -> CSV -> .imurec bit for bit; a CSV's
+times are stored as whole nanoseconds in .imurec, so CSV -> .imurec -> CSV rounds ``t_s`` there.
 """
 
 from __future__ import annotations

@@ -30,6 +30,9 @@ from imumocap.errors import ConfigError, DeviceError
 from imumocap.io.csvstream import CsvRecorder
 from imumocap.io.recording import EVENT_DISCONNECT, EVENT_RECONNECT, Recorder
 
+#: With every port failing to open and no sample yet, give up after this long (seconds) rather
+#: than wait for a Ctrl-C: the user named a device that is not there.
+GIVE_UP_S = 1.5
 #: How often the loop wakes to check the duration, Ctrl-C and port states.
 POLL_S = 0.1
 #: How often the status line is refreshed.
@@ -112,6 +115,8 @@ def port_from_url(
             if sensors is None and kind in ("line", "wired", "wired3", "teapot"):
                 sensors = 1
     protocol = protocol or "yost2"
+    if protocol == "teapot" and sensors is None:
+        sensors = 1  # the stock MPU6050 sketch streams one sensor
     order = [channels[b] for b in BONES if b in channels]
     if protocol == "yost3":
         # A Gen-3 sensor is wired: one sensor, one channel.
@@ -218,6 +223,16 @@ def record(
                 interrupted = True
                 break
             events += _port_events(source, recorder, states, seen)
+            if (
+                recorder.samples_written == 0
+                and now - t_start >= GIVE_UP_S
+                and seen.url
+                and not seen.opened
+                and len(seen.error) == len(seen.url)
+            ):
+                # Every port failed to open and nothing came: a wrong device path, not a pause
+                # worth waiting out. report() turns this into the ports' own one-line error.
+                break
             if stream is not None and now >= next_status:
                 line = format_status(
                     now - t_start, source.buffer.snapshot(), recorder.samples_written

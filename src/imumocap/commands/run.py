@@ -75,9 +75,10 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg,
     p.add_argument(
         "--frames",
         type=int,
-        default=SCREENSHOT_FRAMES,
+        default=None,
         metavar="N",
-        help=f"with --screenshot: frames to render first (default {SCREENSHOT_FRAMES})",
+        help=f"with --screenshot: frames to render first (default {SCREENSHOT_FRAMES}; "
+        "headless without --out: the same, else --seconds)",
     )
     p.add_argument("--record", metavar="OUT", help="record the whole session to OUT (.imurec)")
     add_vmc_argument(p)
@@ -189,6 +190,13 @@ HEADLESS_FPS = 30.0
 
 
 def run(args: argparse.Namespace) -> int:
+    for name in ("width", "height"):
+        value = getattr(args, name)
+        if value is not None and not 64 <= value <= 8192:
+            raise ImuMocapError(f"--{name} must be 64-8192 pixels, got {value}")
+    args.frames_given = args.frames is not None
+    if args.frames is None:
+        args.frames = SCREENSHOT_FRAMES
     if args.headless:
         return run_headless(args)
     from imumocap.app import App
@@ -256,6 +264,8 @@ def run_headless(args: argparse.Namespace) -> int:
     from imumocap.render.context import create_offscreen
 
     cfg = config_mod.load(args.config)
+    if args.fullscreen:
+        raise ImuMocapError("--fullscreen needs a window; it does not go with --headless")
     if not args.out and not args.screenshot:
         raise ImuMocapError("--headless needs --out DIR (PNG frames) or --screenshot PNG")
     if args.seconds <= 0 or args.every < 1:
@@ -272,7 +282,14 @@ def run_headless(args: argparse.Namespace) -> int:
     spec = args.source or cfg.sensors.source
     live = spec in ("ports", "slimevr")
     clock: Any = MonotonicClock() if live else FakeClock(1.0 / HEADLESS_FPS)
-    target = create_offscreen(width, height, cfg.render.samples, cfg.render.software_samples)
+    try:
+        target = create_offscreen(width, height, cfg.render.samples, cfg.render.software_samples)
+    except RenderError:
+        raise
+    except Exception as e:  # a size the driver refuses, no EGL: one line, no traceback
+        raise RenderError(
+            f"cannot render {width}x{height} off-screen ({str(e).splitlines()[0]})"
+        ) from e
     source = None
     vmc = None
     written = 0
@@ -288,6 +305,8 @@ def run_headless(args: argparse.Namespace) -> int:
                 app.start_recording(args.record)
             t0 = clock.now_s()
             n_frames = None if live else round(args.seconds * HEADLESS_FPS)
+            if args.screenshot and out is None and args.frames_given:
+                n_frames = args.frames  # --screenshot PNG --frames N: N frames, as in a window
             while app.running and (
                 frames < n_frames if n_frames is not None else clock.now_s() - t0 < args.seconds
             ):

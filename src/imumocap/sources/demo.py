@@ -3,15 +3,15 @@
 The performance is real motion: the shipped DeepMimic walk clip (motion-capture derived), looped,
 then scripted moves that the walk clip lacks:
 
-1. the calibration poses of the default wizard schedule, from the moment the source starts:
-   attention (sampled at 4 s), modified T-pose (8 s), attention again (12 s), each held with a
-   little imperfection;
-2. then, looping forever: walking toward the screen, stopping, a crouch (thighs forward, shins
-   back, the torso leaning a little: the foot-anchored solver lowers the body), standing up,
-   pointing (the right arm raised straight toward the screen, the game's aim, then swept across
-   the front row by row, so it passes through any target), lowering the arm,
-   turning round, walking back and turning to the screen again, so the performer stays in the
-   room.
+1. the calibration poses of the wizard's schedule, from the moment the source starts:
+   attention (sampled at 4 s), modified T-pose (8 s), with ``calibration.use_bow`` the forward
+   bow (12 s), attention again (12 s, or 16 s with the bow), each held with a little imperfection;
+2. then, looping forever, from the spot where it calibrated: pointing (the right arm raised
+   straight toward the screen, the game's aim, then swept across the front row by row, so it
+   passes through any target), lowering the arm, walking toward the screen, stopping, a crouch
+   (thighs forward, shins back, the torso leaning a little: the foot-anchored solver lowers the
+   body), standing up, turning round, walking back and turning to the screen again, so the
+   performer stays in the room.
 
 :meth:`DemoSource.perform_calibration` (the app calls it when C or Y starts the wizard) makes the
 performer do the poses again from a given instant, on the same schedule: it moves from wherever
@@ -29,6 +29,7 @@ runs the same pump on a thread at about 100 Hz on the real clock.
 
 from __future__ import annotations
 
+import dataclasses
 import threading
 import time
 from collections.abc import Callable
@@ -251,6 +252,9 @@ class DemoSource:
         self.clock = clock
         self.performance = build_performance()
         self.model = model if model is not None else ErrorModel.mild(seed=seed)
+        if cfg.calibration.use_bow and not self.model.bow:
+            # The wizard will ask for the bow: the performer must do it too.
+            self.model = dataclasses.replace(self.model, bow=True)
         sim = simulate(self.performance, self.model, cfg.calibration, cfg.channels)
         self.simulation = sim
         self.buffer = (
