@@ -20,7 +20,6 @@ from typing import Any
 from imumocap import config as config_mod
 from imumocap.bones import BONES
 from imumocap.commands.export import add_solve_options
-from imumocap.errors import ImuMocapError
 from imumocap.eval import pipeline
 
 
@@ -194,27 +193,15 @@ def table(report: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def _targets(recs: list[str], target: str | None, suffix: str) -> list[str | None]:
-    if target is None:
-        return [None] * len(recs)
-    t = Path(target)
-    if len(recs) == 1 and not t.is_dir():
-        if not t.parent.exists():
-            raise ImuMocapError(f"{t.parent}: no such directory")
-        return [str(t)]
-    t.mkdir(parents=True, exist_ok=True)
-    return [str(t / (Path(r).name + suffix)) for r in recs]
-
-
 def run(args: argparse.Namespace) -> int:
     config_mod.load(args.config)
     pipeline.load_motion(args.truth, args.loop or 1)  # fail early on a bad MOTION
     times = tuple(pipeline.parse_times(args.calibration_times)) if args.calibration_times else None
-    for r in args.recordings:
-        if not Path(r).is_file():
-            raise ImuMocapError(f"{r}: no such recording")
-    reports = _targets(args.recordings, args.report, ".report.json")
-    plots = _targets(args.recordings, args.plot, ".png")
+    pipeline.check_recordings(args.recordings)
+    reports = pipeline.output_paths(
+        args.recordings, args.report, ".report.json", keep_extension=True
+    )
+    plots = pipeline.output_paths(args.recordings, args.plot, ".png", keep_extension=True)
     single = len(args.recordings) == 1
     jobs = [
         EvalJob(

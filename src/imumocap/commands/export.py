@@ -18,7 +18,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from imumocap import config as config_mod
-from imumocap.errors import ImuMocapError, RecordingError
+from imumocap.errors import ImuMocapError
 from imumocap.eval import pipeline
 
 
@@ -153,31 +153,14 @@ def _export(job: ExportJob) -> dict[str, object]:
     }
 
 
-def _outputs(recs: list[str], target: str | None, suffix: str) -> list[str | None]:
-    if target is None:
-        return [None] * len(recs)
-    t = Path(target)
-    if len(recs) == 1 and not t.is_dir():
-        if not t.parent.exists():
-            raise ImuMocapError(f"{t.parent}: no such directory")
-        return [str(t)]
-    t.mkdir(parents=True, exist_ok=True)
-    stems = [Path(r).stem for r in recs]
-    if len(set(stems)) != len(stems):
-        raise ImuMocapError("several recordings share a file name; export them separately")
-    return [str(t / (s + suffix)) for s in stems]
-
-
 def run(args: argparse.Namespace) -> int:
     if args.bvh is None and args.csv is None:
         raise ImuMocapError("nothing to write: give --bvh OUT.bvh and/or --csv OUT.csv")
     config_mod.load(args.config)  # fail early, in this process, on a bad config
     times = tuple(pipeline.parse_times(args.calibration_times)) if args.calibration_times else None
-    for r in args.recordings:
-        if not Path(r).is_file():
-            raise RecordingError(f"{r}: no such recording")
-    bvhs = _outputs(args.recordings, args.bvh, ".bvh")
-    csvs = _outputs(args.recordings, args.csv, ".csv")
+    pipeline.check_recordings(args.recordings)
+    bvhs = pipeline.output_paths(args.recordings, args.bvh, ".bvh")
+    csvs = pipeline.output_paths(args.recordings, args.csv, ".csv")
     single = len(args.recordings) == 1
     jobs = [
         ExportJob(

@@ -35,7 +35,7 @@ from imumocap.calibration.calibrate import Calibration, calibrate
 from imumocap.calibration.params import CalibrationParams
 from imumocap.calibration.smoothing import RotationSmoother
 from imumocap.config import Config
-from imumocap.errors import ImuMocapError
+from imumocap.errors import ImuMocapError, RecordingError
 from imumocap.geometry import quat
 from imumocap.io.recording import Recording, RecordingWarning, open_stream
 from imumocap.skeleton.model import Skeleton
@@ -711,6 +711,34 @@ def shifted_truth(motion: Any, start_s: float) -> Any:
 
 
 # --- the commands' jobs (top-level functions, so worker processes can run them) -------------
+
+
+def check_recordings(paths: list[str]) -> None:
+    """One-line error for the first of ``paths`` that is not a file (before any work starts)."""
+    for r in paths:
+        if not Path(r).is_file():
+            raise RecordingError(f"{r}: no such recording")
+
+
+def output_paths(
+    recs: list[str], target: str | None, suffix: str, keep_extension: bool = False
+) -> list[str | None]:
+    """Where each recording's output goes: ``target`` itself for a single recording (unless it
+    is a folder), else ``target/<name><suffix>`` with ``<name>`` the recording's file name
+    (``keep_extension``) or its stem. Two recordings that would write the same file are an
+    error, not a silent overwrite."""
+    if target is None:
+        return [None] * len(recs)
+    t = Path(target)
+    if len(recs) == 1 and not t.is_dir():
+        if not t.parent.exists():
+            raise ImuMocapError(f"{t.parent}: no such directory")
+        return [str(t)]
+    t.mkdir(parents=True, exist_ok=True)
+    names = [Path(r).name if keep_extension else Path(r).stem for r in recs]
+    if len(set(names)) != len(names):
+        raise ImuMocapError("several recordings share a file name; give them separately")
+    return [str(t / (n + suffix)) for n in names]
 
 
 def run_jobs(

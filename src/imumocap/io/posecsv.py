@@ -14,27 +14,12 @@ from pathlib import Path
 
 import numpy as np
 
-from imumocap.bones import BONES, JOINT_INDEX
+from imumocap.bones import BONES, JOINT_INDEX, JOINTS
 from imumocap.errors import ImuMocapError, ParseError
 from imumocap.skeleton.pose import PoseSequence
 
 #: Joints written, in column order (the spine base is internal and not written).
-POSE_CSV_JOINTS: tuple[str, ...] = (
-    "pelvis",
-    "hip_l",
-    "hip_r",
-    "knee_l",
-    "knee_r",
-    "ankle_l",
-    "ankle_r",
-    "neck",
-    "shoulder_l",
-    "shoulder_r",
-    "elbow_l",
-    "elbow_r",
-    "wrist_l",
-    "wrist_r",
-)
+POSE_CSV_JOINTS: tuple[str, ...] = tuple(j for j in JOINTS if j != "spine")
 
 #: Rows formatted per block (bounds the temporary text).
 _BLOCK = 20_000

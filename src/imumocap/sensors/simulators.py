@@ -123,6 +123,12 @@ def get_motion(name: str, n: int = 10) -> Motion:
         raise ValueError(f"unknown motion {name!r} (known: {known})") from None
 
 
+def _check_rate(rate_hz: float) -> None:
+    """Streaming rates every simulator accepts."""
+    if not 0 < rate_hz <= 10_000:
+        raise ValueError(f"rate must be in (0, 10000] Hz, got {rate_hz}")
+
+
 class _Sensor:
     """Streaming state of one simulated 3-Space sensor (wired, or behind a dongle)."""
 
@@ -186,8 +192,8 @@ class YostDevice:
             sensors = 1
         if not 1 <= sensors <= y.LOGICAL_ID_SLOTS:
             raise ValueError(f"a dongle serves 1-{y.LOGICAL_ID_SLOTS} sensors, got {sensors}")
-        if rate_hz is not None and not 0 < rate_hz <= 10_000:
-            raise ValueError(f"rate must be in (0, 10000] Hz, got {rate_hz}")
+        if rate_hz is not None:
+            _check_rate(rate_hz)
         self.kind = kind
         self.n = sensors
         self.motion: Motion = motion if motion is not None else SyntheticMotion(sensors)
@@ -497,8 +503,7 @@ class LineEmitter:
     ) -> None:
         if not 1 <= sensors <= 256:
             raise ValueError(f"sensors must be 1-256, got {sensors}")
-        if not 0 < rate_hz <= 10_000:
-            raise ValueError(f"rate must be in (0, 10000] Hz, got {rate_hz}")
+        _check_rate(rate_hz)
         self.n = sensors
         self.rate_hz = rate_hz
         self.motion: Motion = motion if motion is not None else SyntheticMotion(sensors)
@@ -567,8 +572,8 @@ class Yost3Device:
     ) -> None:
         if stamp not in ("schedule", "send"):
             raise ValueError(f"stamp must be 'schedule' or 'send', got {stamp!r}")
-        if rate_hz is not None and not 0 < rate_hz <= 10_000:
-            raise ValueError(f"rate must be in (0, 10000] Hz, got {rate_hz}")
+        if rate_hz is not None:
+            _check_rate(rate_hz)
         self.n = 1
         self.motion: Motion = motion if motion is not None else SyntheticMotion(1)
         self.rate_hz = rate_hz
@@ -800,8 +805,7 @@ class TeapotEmitter:
     ) -> None:
         if not 1 <= sensors <= 256:
             raise ValueError(f"sensors must be 1-256, got {sensors}")
-        if not 0 < rate_hz <= 10_000:
-            raise ValueError(f"rate must be in (0, 10000] Hz, got {rate_hz}")
+        _check_rate(rate_hz)
         self.n = sensors
         self.rate_hz = rate_hz
         self.motion: Motion = motion if motion is not None else SyntheticMotion(sensors)
